@@ -1,0 +1,34 @@
+# Two commands do all the set-up on a fresh clone: `make demo` and `make test`.
+# Both create/refresh the virtual environment, install the package and build the
+# plant FMUs when their sources changed; both are idempotent.
+
+PYTHON ?= python3
+VENV   ?= .venv
+BIN     = $(VENV)/bin
+STAMP   = $(VENV)/.corpet-installed
+
+.PHONY: demo test fmus lint bench clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[dev,sweep]'
+	touch $(STAMP)
+
+fmus: $(STAMP)
+	$(BIN)/corpet fmu build --quiet
+
+demo: fmus
+	$(BIN)/corpet run scenarios/paper_matched_delay.yaml --out runs/paper_matched_delay
+
+test: fmus
+	$(BIN)/python -m pytest -q -p no:cacheprovider
+
+lint: $(STAMP)
+	$(BIN)/ruff check corpet_cosim tests benchmarks
+	$(BIN)/mypy
+
+bench: fmus
+	$(BIN)/python benchmarks/run_all.py
+
+clean:
+	rm -rf $(VENV) fmus/*.fmu fmus/.build runs build *.egg-info

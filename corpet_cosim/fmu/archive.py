@@ -1,0 +1,220 @@
+"""Opening an FMU file: checks, safe extraction and the model description.
+
+FMPy does the parsing (``read_model_description``), the platform query
+(``supported_platforms``) and the extraction (``extract``); this module adds the
+checks a user needs a clear message for, and refuses archives whose entries would
+escape the extraction folder or whose size exceeds a cap, before anything is written.
+"""
+
+from __future__ import annotations
+
+import atexit
+import shutil
+import tempfile
+import threading
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path, PurePosixPath
+from typing import Any
+
+import fmpy
+from fmpy.model_description import ModelDescription, ScalarVariable
+
+from corpet_cosim.errors import FmuError, Problem, did_you_mean
+
+#: Largest total uncompressed size of an FMU that will be extracted (bytes).
+MAX_EXTRACTED_BYTES = 512 * 1024 * 1024
+#: Largest number of entries in an FMU archive.
+MAX_ENTRIES = 20_000
+
+
+def _error(path: Path, message: str, hint: str | None = None, where: str | None = None) -> FmuError:
+    return FmuError([Problem(message, file=str(path), field=where, hint=hint)])
+
+
+def check_archive_entries(path: Path, archive: zipfile.ZipFile, max_bytes: int = MAX_EXTRACTED_BYTES) -> None:
+    """Reject entries that escape the target folder, links, and oversized archives."""
+    infos = archive.infolist()
+    if len(infos) > MAX_ENTRIES:
+        raise _error(path, f"the archive has {len(infos)} entries, more than the limit of {MAX_ENTRIES}")
+    total = 0
+    for info in infos:
+        name = info.filename
+        parts = PurePosixPath(name.replace("\\", "/")).parts
+        if name.startswith(("/", "\\")) or ".." in parts or (parts and ":" in parts[0]):
+            raise _error(
+                path,
+                f"archive entry {name!r} would be extracted outside the FMU folder",
+                "the file is not a valid FMU; re-export it from its tool",
+            )
+        mode = (info.external_attr >> 16) & 0o170000
+        if mode == 0o120000:
+            raise _error(path, f"archive entry {name!r} is a symbolic link, which FMUs may not contain")
+        total += info.file_size
+        if total > max_bytes:
+            raise _error(
+                path,
+                f"the archive unpacks to more than {max_bytes // (1024 * 1024)} MiB",
+                "FMUs this large are refused; check that the file is the FMU you meant",
+            )
+
+
+@dataclass
+class FmuArchive:
+    """An FMU file checked and extracted once, shared by all its instances."""
+
+    path: Path
+    unzipdir: Path
+    model_description: ModelDescription
+    variables: dict[str, ScalarVariable]
+
+    @property
+    def name(self) -> str:
+        return self.path.name
+
+    @property
+    def supports_cs(self) -> bool:
+        return self.model_description.coSimulation is not None
+
+    @property
+    def supports_me(self) -> bool:
+        return self.model_description.modelExchange is not None
+
+    def variable(self, name: str, *, role: str, causalities: tuple[str, ...]) -> ScalarVariable:
+        """Look a variable up by name, checking its type and causality."""
+        var = self.variables.get(name)
+        if var is None:
+            hint = did_you_mean(name, list(self.variables))
+            names = ", ".join(sorted(self.variables)[:12])
+            raise _error(
+                self.path,
+                f"the {role} variable {name!r} is not in this FMU",
+                hint or f"its variables are: {names}",
+            )
+        if var.type != "Real":
+            raise _error(self.path, f"the {role} variable {name!r} has type {var.type}, expected Real")
+        if var.causality not in causalities:
+            expected = " or ".join(causalities)
+            raise _error(
+                self.path,
+                f"the {role} variable {name!r} has causality {var.causality!r}, expected {expected}",
+                "pick a variable of the right causality (see `corpet fmu info`)",
+            )
+        return var
+
+
+_CACHE: dict[Path, FmuArchive] = {}
+_LOCK = threading.Lock()
+_TMP_ROOT: Path | None = None
+
+
+def _tmp_root() -> Path:
+    global _TMP_ROOT
+    if _TMP_ROOT is None:
+        _TMP_ROOT = Path(tempfile.mkdtemp(prefix="corpet-fmus-"))
+        atexit.register(shutil.rmtree, _TMP_ROOT, True)
+    return _TMP_ROOT
+
+
+def _read_description(path: Path) -> ModelDescription:
+    try:
+        return fmpy.read_model_description(str(path), validate=False)
+    except Exception as exc:  # FMPy raises plain exceptions for malformed XML
+        raise _error(path, f"its modelDescription.xml cannot be read: {exc}") from exc
+
+
+def open_fmu(path: str | Path) -> FmuArchive:
+    """Check an FMU file and extract it (once per process and file)."""
+    path = Path(path).resolve()
+    with _LOCK:
+        cached = _CACHE.get(path)
+        if cached is not None:
+            return cached
+        archive = _open_uncached(path)
+        _CACHE[path] = archive
+        return archive
+
+
+def _open_uncached(path: Path) -> FmuArchive:
+    if not path.exists():
+        hint = "run `corpet fmu build` to build the project's FMUs" if path.parent.name == "fmus" else None
+        raise _error(path, "the FMU file does not exist", hint or "check the path (relative to the scenario)")
+    if path.is_dir():
+        raise _error(path, "is a directory, expected an .fmu file")
+    if not zipfile.is_zipfile(path):
+        raise _error(path, "is not an FMU: not a zip archive (corrupt or a different file type)")
+    try:
+        with zipfile.ZipFile(path) as zf:
+            check_archive_entries(path, zf)
+            names = set(zf.namelist())
+            if "modelDescription.xml" not in names:
+                raise _error(path, "is not an FMU: the archive has no modelDescription.xml")
+            bad = zf.testzip()
+            if bad is not None:
+                raise _error(path, f"the archive is corrupt (entry {bad!r} fails its checksum)")
+    except zipfile.BadZipFile as exc:
+        raise _error(path, f"the archive is corrupt: {exc}") from exc
+    md = _read_description(path)
+    if md.fmiVersion != "2.0":
+        raise _error(
+            path,
+            f"is an FMI {md.fmiVersion} FMU; corpet_cosim supports FMI 2.0 only",
+            "export the model as an FMI 2.0 Co-Simulation or Model Exchange FMU",
+        )
+    if md.coSimulation is None and md.modelExchange is None:
+        raise _error(path, "offers neither Co-Simulation nor Model Exchange")
+    platforms = fmpy.supported_platforms(str(path))
+    if fmpy.platform not in platforms:
+        have = ", ".join(p for p in platforms if p not in ("c-code",)) or "none"
+        hint = (
+            "it ships C sources: compile them with `fmpy compile`"
+            if "c-code" in platforms
+            else "export it for this platform"
+        )
+        raise _error(path, f"has no binary for this platform ({fmpy.platform}); it has: {have}", hint)
+    unzipdir = Path(tempfile.mkdtemp(prefix=path.stem + "-", dir=_tmp_root()))
+    try:
+        fmpy.extract(str(path), unzipdir=str(unzipdir))
+    except Exception as exc:
+        raise _error(path, f"cannot be extracted: {exc}") from exc
+    variables = {v.name: v for v in md.modelVariables}
+    return FmuArchive(path=path, unzipdir=unzipdir, model_description=md, variables=variables)
+
+
+def describe(archive: FmuArchive) -> dict[str, Any]:
+    """A plain summary of an FMU: capabilities, platforms and variables."""
+    md = archive.model_description
+    caps: dict[str, Any] = {}
+    for label, iface in (("CoSimulation", md.coSimulation), ("ModelExchange", md.modelExchange)):
+        if iface is None:
+            continue
+        caps[label] = {
+            "modelIdentifier": iface.modelIdentifier,
+            "canGetAndSetFMUstate": bool(iface.canGetAndSetFMUstate),
+            "canBeInstantiatedOnlyOncePerProcess": bool(iface.canBeInstantiatedOnlyOncePerProcess),
+        }
+        if label == "CoSimulation":
+            caps[label]["canHandleVariableCommunicationStepSize"] = bool(
+                iface.canHandleVariableCommunicationStepSize
+            )
+    return {
+        "file": str(archive.path),
+        "fmiVersion": md.fmiVersion,
+        "modelName": md.modelName,
+        "generationTool": md.generationTool,
+        "description": md.description,
+        "platforms": fmpy.supported_platforms(str(archive.path)),
+        "interfaces": caps,
+        "variables": [
+            {
+                "name": v.name,
+                "causality": v.causality,
+                "variability": v.variability,
+                "type": v.type,
+                "start": v.start,
+                "unit": v.unit,
+                "description": v.description,
+            }
+            for v in md.modelVariables
+        ],
+    }
