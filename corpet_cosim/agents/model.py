@@ -1,0 +1,116 @@
+"""The controller's known model f_i, its reference trajectory and feed-forward R_i.
+
+State equations in the shape of paper Appendix F (strict-feedback; a chain of
+integrators when only the last f is given, the paper's scalar case when n = 1):
+
+    x_k' = x_{k+1} + f_k(x_1..x_k),  k < n
+    x_n' = f_n(x_1..x_n) + u
+
+The reference state that makes y = x_1 follow y0 = F v, and the input that keeps it
+there (the regulator equations along v' = S v):
+
+    X*_1(v) = F v,  X*_{k+1}(v) = L_S X*_k(v) − f_k(X*(v)),  R(v, S) = L_S X*_n(v) − f_n(X*(v))
+
+with L_S g(v) = ∇g(v)·S v. For n = 1 this is the paper's R_i(v, S) = F S v − f_i(F v);
+for a chain of integrators X*_k = F S^{k−1} v and R = F S^n v − f_n(X*) exactly. Only
+when some f_k (k < n) is given is L_S evaluated numerically, by a central difference
+along the exact flow expm(±S h) v.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.linalg import expm
+
+from corpet_cosim.agents.kernels import compile_rhs
+from corpet_cosim.scenario import expressions
+
+Array = NDArray[np.float64]
+_LIE_STEP = 1e-4
+
+
+class ControllerModel:
+    """f_1..f_n from scenario expressions, with the predictor's JIT right-hand side."""
+
+    def __init__(self, texts: Sequence[str], n: int) -> None:
+        self.n = n
+        names = expressions.state_names(n)
+        parsed = [expressions.parse(t, names) for t in texts]
+        if n > 1 and len(parsed) == 1:  # chain of integrators: only f_n given
+            self.f: list[expressions.Expression | None] = [None] * (n - 1) + [parsed[0]]
+        else:
+            self.f = list(parsed)
+        self.chain = all(fk is None for fk in self.f[:-1])
+        self.rhs = compile_rhs(self._rhs_source(names))
+
+    def _rhs_source(self, names: Sequence[str]) -> str:
+        lines = ["def _rhs(x, u, out):"]
+        lines += [f"    _a{k} = x[{k}]" for k in range(len(names))]
+        for k, fk in enumerate(self.f):
+            term = fk.body if fk is not None else "0.0"
+            if k < self.n - 1:
+                lines.append(f"    out[{k}] = x[{k + 1}] + {term}")
+            else:
+                lines.append(f"    out[{k}] = {term} + u")
+        return "\n".join(lines) + "\n"
+
+    def f_value(self, k: int, x: Array) -> float:
+        fk = self.f[k]
+        return 0.0 if fk is None else float(fk.func(*x[: self.n]))
+
+    def reference(self, v: Array, S: Array, F: Array) -> tuple[Array, float]:
+        """(X*(v), R(v, S)): the reference state and the feed-forward input."""
+        n = self.n
+        if self.chain:
+            X = np.empty(n)
+            w = v.copy()
+            for k in range(n):
+                X[k] = F @ w
+                w = S @ w
+            return X, float(F @ w) - self.f_value(n - 1, X)
+        return self._reference_numeric(v, S, F)
+
+    def _reference_numeric(self, v: Array, S: Array, F: Array) -> tuple[Array, float]:
+        h = _LIE_STEP
+        fwd = expm(S * h)
+        bwd = expm(-S * h)
+
+        def component(k: int, w: Array) -> float:
+            # X*_{k+1}(w) (0-based k), recursively
+            if k == 0:
+                return float(F @ w)
+            lie = (component(k - 1, fwd @ w) - component(k - 1, bwd @ w)) / (2 * h)
+            prev = np.array([component(j, w) for j in range(k)])
+            return lie - self.f_value(k - 1, np.pad(prev, (0, self.n - k)))
+
+        X = np.array([component(k, v) for k in range(self.n)])
+        lie_n = (component(self.n - 1, fwd @ v) - component(self.n - 1, bwd @ v)) / (2 * h)
+        return X, lie_n - self.f_value(self.n - 1, X)
+
+    def derivative_bound(self, span: float, samples: int = 401) -> float:
+        """ℓ ≈ sup |∂f_n/∂x_1| over |x_1| ≤ span (scalar case: sup |f'|), for the gain check."""
+        xs = np.linspace(-span, span, samples)
+        h = 1e-6
+        worst = 0.0
+        for x in xs:
+            point = np.zeros(self.n)
+            point[0] = x + h
+            up = self.f_value(self.n - 1, point)
+            point[0] = x - h
+            down = self.f_value(self.n - 1, point)
+            worst = max(worst, abs(up - down) / (2 * h))
+        return worst
+
+
+def make_callable(model: ControllerModel) -> Callable[[Array, float], Array]:
+    """A plain-Python x' = rhs(x, u) (for tests and references)."""
+
+    def fn(x: Array, u: float) -> Array:
+        out = np.empty(model.n)
+        model.rhs(np.asarray(x, dtype=float), float(u), out)
+        return out
+
+    return fn

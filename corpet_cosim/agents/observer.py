@@ -1,0 +1,195 @@
+"""The periodic event-triggered adaptive distributed observer (PETM-A), paper eqs. (6)-(8).
+
+For follower i, between events:
+
+    Ŝ_i' = κ1 Σ_j a_ij ( Ŝ_j(t̄^ij) − Ŝ_i(t̄^ii) )                     (6)
+    v̂_i' = Ŝ_i v̂_i + κ2 Σ_j a_ij ( v̄_j(t, t̄^ij) − v̄_i(t, t̄^ii) )   (7)
+    v̄_j(t, t̄) = expm( Ŝ_j(t̄) (t − t̄) ) v̂_j(t̄)                       (8)
+
+with Ŝ_0 ≡ S and v̄_0 ≡ v(t). The right-hand side changes only at events (a delivery
+to i, or i's own self-channel broadcast); in between, Ŝ_i is linear in t (exact) and
+v̂_i is integrated with the classical RK4 method in equal steps no longer than
+``max_step``. Each extrapolation v̄ is propagated exactly by cached matrix
+exponentials ``expm(Ŝ_j(t̄) h)``, so the only discretisation error is RK4's, O(h^4)
+(tests compare against a fine ``solve_ivp`` reference).
+
+Pure numerics: no SimPy, no FMI. Times are in seconds; the kernel calls
+:meth:`advance_to` before every read and before every change of the right-hand side.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.linalg import expm
+
+Array = NDArray[np.float64]
+
+
+@dataclass
+class Broadcast:
+    """What one transmission carries: Ŝ_j(t̄), v̂_j(t̄) and the instant t̄ (paper eq. (8))."""
+
+    S_hat: Array
+    v_hat: Array
+    t_bar: float
+    _cache: dict[float, Array] = field(default_factory=dict, repr=False)
+
+    def propagator(self, h: float) -> Array:
+        """expm(Ŝ_j(t̄) h), cached by step length."""
+        key = round(h, 12)
+        phi = self._cache.get(key)
+        if phi is None:
+            phi = np.asarray(expm(self.S_hat * h))
+            if len(self._cache) < 64:
+                self._cache[key] = phi
+        return phi
+
+    def extrapolate(self, t: float) -> Array:
+        """v̄_j(t, t̄) = expm(Ŝ_j(t̄) (t − t̄)) v̂_j(t̄)."""
+        return np.asarray(expm(self.S_hat * (t - self.t_bar)) @ self.v_hat)
+
+
+class _Track:
+    """A broadcast and its extrapolation v̄ kept current at the observer's time."""
+
+    __slots__ = ("broadcast", "value", "weight")
+
+    def __init__(self, broadcast: Broadcast, t: float, weight: float) -> None:
+        self.broadcast = broadcast
+        self.weight = weight
+        self.value = broadcast.extrapolate(t)
+
+
+class DistributedObserver:
+    """Ŝ_i, v̂_i of one follower (paper eqs. (6)-(7))."""
+
+    def __init__(
+        self,
+        nv: int,
+        kappa1: float,
+        kappa2: float,
+        neighbours: dict[str, float],
+        *,
+        S_hat0: Array | None = None,
+        v_hat0: Array | None = None,
+        max_step: float = 1e-3,
+    ) -> None:
+        self.nv = nv
+        self.kappa1 = float(kappa1)
+        self.kappa2 = float(kappa2)
+        self.max_step = float(max_step)
+        self.t = 0.0
+        self.S_hat = np.zeros((nv, nv)) if S_hat0 is None else np.array(S_hat0, dtype=float)
+        self.v_hat = np.zeros(nv) if v_hat0 is None else np.array(v_hat0, dtype=float)
+        self.degree = float(sum(neighbours.values()))
+        zero = Broadcast(np.zeros((nv, nv)), np.zeros(nv), 0.0)
+        # before anything is delivered, a neighbour's data is taken as zero (Ŝ_j = 0, v̂_j = 0)
+        self._tracks: dict[str, _Track] = {j: _Track(zero, 0.0, a) for j, a in neighbours.items()}
+        self._self = _Track(Broadcast(self.S_hat.copy(), self.v_hat.copy(), 0.0), 0.0, self.degree)
+        self._dS = np.zeros((nv, nv))
+        self._refresh_rate()
+
+    # ---------------------------------------------------------------- events
+    def receive(self, sender: str, message: Broadcast) -> None:
+        """A transmission from in-neighbour ``sender`` arrives (at the observer's time)."""
+        track = self._tracks[sender]
+        self._tracks[sender] = _Track(message, self.t, track.weight)
+        self._refresh_rate()
+
+    def broadcast(self) -> Broadcast:
+        """Ŝ_i(t), v̂_i(t) and t, as a transmission would carry them."""
+        return Broadcast(self.S_hat.copy(), self.v_hat.copy(), self.t)
+
+    def set_self_broadcast(self, message: Broadcast) -> None:
+        """Record i's own last broadcast (the self channel i → i, t̄^ii)."""
+        self._self = _Track(message, self.t, self.degree)
+        self._refresh_rate()
+
+    @property
+    def self_broadcast(self) -> Broadcast:
+        return self._self.broadcast
+
+    def _refresh_rate(self) -> None:
+        # eq. (6): the right-hand side of Ŝ_i is constant between events
+        acc = np.zeros((self.nv, self.nv))
+        for tr in self._tracks.values():
+            acc += tr.weight * tr.broadcast.S_hat
+        acc -= self.degree * self._self.broadcast.S_hat
+        self._dS = self.kappa1 * acc
+
+    # ----------------------------------------------------------- integration
+    def _coupling(self, values: list[Array]) -> Array:
+        acc = np.zeros(self.nv)
+        for tr, val in zip(self._all_tracks(), values, strict=True):
+            acc += tr.weight * val
+        return acc
+
+    def _all_tracks(self) -> list[_Track]:
+        return [*self._tracks.values(), self._self]
+
+    def advance_to(self, t: float) -> None:
+        """Integrate eqs. (6)-(7) from the current time to ``t``."""
+        span = t - self.t
+        if span <= 0.0:
+            return
+        n = max(1, math.ceil(span / self.max_step - 1e-9))
+        h = span / n
+        tracks = self._all_tracks()
+        signs = [tr.weight for tr in tracks[:-1]] + [-tracks[-1].weight]
+        half = [tr.broadcast.propagator(0.5 * h) for tr in tracks]
+        full = [tr.broadcast.propagator(h) for tr in tracks]
+        k2 = self.kappa2
+        dS = self._dS
+        for _ in range(n):
+            w0 = np.zeros(self.nv)
+            wm = np.zeros(self.nv)
+            w1 = np.zeros(self.nv)
+            for tr, s, ph, pf in zip(tracks, signs, half, full, strict=True):
+                w0 += s * tr.value
+                wm += s * (ph @ tr.value)
+                nxt = pf @ tr.value
+                w1 += s * nxt
+                tr.value = nxt
+            S0 = self.S_hat
+            Sm = S0 + 0.5 * h * dS
+            S1 = S0 + h * dS
+            v = self.v_hat
+            a1 = S0 @ v + k2 * w0
+            a2 = Sm @ (v + 0.5 * h * a1) + k2 * wm
+            a3 = Sm @ (v + 0.5 * h * a2) + k2 * wm
+            a4 = S1 @ (v + h * a3) + k2 * w1
+            self.v_hat = v + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+            self.S_hat = S1
+        self.t = t
+
+    def self_extrapolation(self, t: float) -> Array:
+        """v̄_i(t, t̄^ii): i's own last broadcast extrapolated to ``t`` (used by PETM-B)."""
+        return self._self.broadcast.extrapolate(t)
+
+
+def theorem1_bound(H: Array) -> dict[str, float]:
+    """Theorem 1's M = min(M1, M2, M3) (paper Appendix A) for the graph matrix H.
+
+    H = L + diag(a_i0) is the N×N matrix of the follower graph (L the Laplacian among
+    followers, a_i0 the leader weights); A1 = H ⊗ I, Q solves Q A1 + A1ᵀ Q = 2I, and
+    A_i1 is the i-th block row of A1. The condition κT ≤ M is sufficient and very
+    conservative.
+    """
+    from scipy.linalg import solve_continuous_lyapunov
+
+    N = H.shape[0]
+    A1 = H
+    # Q A1 + A1ᵀ Q = 2I  ⇔  A1ᵀ Q + Q A1 = 2I; scipy solves A X + X Aᴴ = Q
+    Q = solve_continuous_lyapunov(A1.T, 2.0 * np.eye(N))
+    norm_A1 = float(np.linalg.norm(A1, 2))
+    rows = [A1[i : i + 1, :] for i in range(N)]
+    sum_QA = float(sum(np.linalg.norm(Q @ np.eye(N)[:, [i]] @ r, 2) ** 2 for i, r in enumerate(rows)))
+    sum_A = float(sum(np.linalg.norm(r, 2) ** 2 for r in rows))
+    M1 = 1.0 / (8.0 * (2 * N + 5) * norm_A1**2)
+    M2 = 1.0 / (3.0 * N * sum_QA) if sum_QA > 0 else math.inf
+    M3 = math.sqrt(1.0 / (3.0 * (2 * N + 5) * sum_A)) if sum_A > 0 else math.inf
+    return {"M1": M1, "M2": M2, "M3": M3, "M": min(M1, M2, M3)}

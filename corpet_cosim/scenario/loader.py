@@ -1,0 +1,440 @@
+"""Load a scenario YAML file into a validated, frozen :class:`Scenario`.
+
+YAML is composed with PyYAML's safe loader and only the standard tags (maps,
+sequences, strings, numbers, booleans, null) are accepted, so no object is ever
+constructed from a tag. While building plain Python data the loader records the line
+of every node, so each problem is reported as ``file:line: field.path: message``.
+``followers.defaults`` is deep-merged into each ``followers.agents.<name>`` before
+validation; a problem in a merged field points at the line where it was written.
+All problems are collected and raised together as one :class:`ScenarioError`.
+"""
+
+from __future__ import annotations
+
+import copy
+import re
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import ValidationError
+
+from corpet_cosim.errors import Problem, ScenarioError, did_you_mean
+from corpet_cosim.scenario import expressions
+from corpet_cosim.scenario.schema import HUGE, Scenario
+
+Loc = tuple[str | int, ...]
+
+#: Largest scenario file accepted (bytes).
+MAX_FILE_BYTES = 4 * 1024 * 1024
+#: Largest number of YAML nodes built (guards against alias bombs).
+MAX_NODES = 200_000
+LEADER = "leader"
+_NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_\-]*$")
+
+_STD_TAGS = {
+    "tag:yaml.org,2002:map",
+    "tag:yaml.org,2002:seq",
+    "tag:yaml.org,2002:str",
+    "tag:yaml.org,2002:int",
+    "tag:yaml.org,2002:float",
+    "tag:yaml.org,2002:bool",
+    "tag:yaml.org,2002:null",
+}
+
+
+@dataclass(frozen=True)
+class LoadedScenario:
+    """A validated scenario with where it came from."""
+
+    scenario: Scenario
+    path: Path
+    lines: Mapping[Loc, int] = field(repr=False, default_factory=dict)
+
+    @property
+    def base_dir(self) -> Path:
+        return self.path.parent
+
+    def resolve(self, relative: str) -> Path:
+        """A path from the scenario, relative to the scenario file."""
+        p = Path(relative)
+        return p if p.is_absolute() else (self.base_dir / p).resolve()
+
+    def line_of(self, loc: Loc) -> int | None:
+        return _line_for(self.lines, loc)
+
+    def problem(self, loc: Loc, message: str, hint: str | None = None) -> Problem:
+        return Problem(message, file=str(self.path), line=self.line_of(loc), field=_dotted(loc), hint=hint)
+
+
+def _dotted(loc: Iterable[str | int]) -> str:
+    out = ""
+    for part in loc:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out
+
+
+def _line_for(lines: Mapping[Loc, int], loc: Loc) -> int | None:
+    """The line of ``loc``; a merged default's own line; else the nearest written parent."""
+    if loc in lines:
+        return lines[loc]
+    if len(loc) >= 3 and loc[:2] == ("followers", "agents"):
+        default = ("followers", "defaults", *loc[3:])
+        if default in lines:
+            return lines[default]
+    for k in range(len(loc) - 1, -1, -1):
+        if loc[:k] in lines:
+            return lines[loc[:k]]
+    return None
+
+
+class _Builder:
+    """Build plain data from a composed YAML node, recording lines and problems."""
+
+    def __init__(self, file: str) -> None:
+        self.file = file
+        self.lines: dict[Loc, int] = {}
+        self.problems: list[Problem] = []
+        self.count = 0
+        self.constructor = yaml.SafeLoader("")
+
+    def build(self, node: yaml.Node, loc: Loc) -> Any:
+        self.count += 1
+        if self.count > MAX_NODES:
+            raise ScenarioError([Problem(f"the file has more than {MAX_NODES} YAML nodes", file=self.file)])
+        line = node.start_mark.line + 1
+        self.lines[loc] = line
+        if node.tag not in _STD_TAGS:
+            self.problems.append(
+                Problem(
+                    f"YAML tag {node.tag!r} is not allowed",
+                    file=self.file,
+                    line=line,
+                    field=_dotted(loc) or None,
+                    hint="scenarios hold plain maps, lists, numbers and strings",
+                )
+            )
+            return None
+        if isinstance(node, yaml.MappingNode):
+            out: dict[str, Any] = {}
+            for key_node, value_node in node.value:
+                if not isinstance(key_node, yaml.ScalarNode):
+                    self.problems.append(Problem("a key must be a plain name", file=self.file, line=line))
+                    continue
+                key = str(key_node.value)
+                if key in out:
+                    self.problems.append(
+                        Problem(
+                            f"duplicate key {key!r}",
+                            file=self.file,
+                            line=key_node.start_mark.line + 1,
+                            field=_dotted((*loc, key)),
+                            hint="each key may appear once; merge the two entries",
+                        )
+                    )
+                    continue
+                out[key] = self.build(value_node, (*loc, key))
+            return out
+        if isinstance(node, yaml.SequenceNode):
+            return [self.build(item, (*loc, k)) for k, item in enumerate(node.value)]
+        return self.constructor.construct_object(node)
+
+
+def _read_text(path: Path) -> str:
+    if not path.exists():
+        raise ScenarioError([Problem("the scenario file does not exist", file=str(path))])
+    if path.is_dir():
+        raise ScenarioError([Problem("is a directory, expected a scenario .yaml file", file=str(path))])
+    size = path.stat().st_size
+    if size > MAX_FILE_BYTES:
+        raise ScenarioError([Problem(f"the file is {size} bytes, more than {MAX_FILE_BYTES}", file=str(path))])
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError([Problem(f"the file is not UTF-8 text ({exc.reason})", file=str(path))]) from exc
+    except OSError as exc:
+        raise ScenarioError([Problem(f"cannot read the file: {exc.strerror}", file=str(path))]) from exc
+    if not text.strip():
+        raise ScenarioError(
+            [Problem("the file is empty", file=str(path), hint="see scenarios/ for complete examples")]
+        )
+    return text
+
+
+def parse_yaml(text: str, file: str) -> tuple[Any, dict[Loc, int]]:
+    """Safe-compose YAML and build plain data with a line for every node."""
+    try:
+        node = yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark
+        line = mark.line + 1 if mark is not None else None
+        raise ScenarioError(
+            [Problem(f"YAML syntax error: {exc.problem}", file=file, line=line, hint="check indentation and quotes")]
+        ) from exc
+    except yaml.YAMLError as exc:
+        raise ScenarioError([Problem(f"YAML error: {exc}", file=file)]) from exc
+    if node is None:
+        raise ScenarioError([Problem("the file holds no YAML document", file=file)])
+    builder = _Builder(file)
+    try:
+        data = builder.build(node, ())
+    except yaml.YAMLError as exc:
+        raise ScenarioError([Problem(f"YAML error: {exc}", file=file)]) from exc
+    if builder.problems:
+        raise ScenarioError(builder.problems)
+    return data, builder.lines
+
+
+def deep_merge(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, Any]:
+    """``override`` on top of ``base``, recursing into maps (lists are replaced)."""
+    out = copy.deepcopy(dict(base))
+    for key, value in override.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = deep_merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def _merge_defaults(data: dict[str, Any]) -> None:
+    followers = data.get("followers")
+    if not isinstance(followers, dict):
+        return
+    defaults = followers.get("defaults") or {}
+    agents = followers.get("agents")
+    if not isinstance(defaults, dict) or not isinstance(agents, dict):
+        return
+    for name, agent in list(agents.items()):
+        agents[name] = deep_merge(defaults, agent if isinstance(agent, dict) else {})
+
+
+def apply_override(data: dict[str, Any], key: str, value: Any) -> None:
+    """Set a dotted key (``observer.trigger.delta_v``) in raw scenario data."""
+    parts = key.split(".")
+    node: Any = data
+    for part in parts[:-1]:
+        if isinstance(node, list) and part.isdigit():
+            node = node[int(part)]
+            continue
+        if not isinstance(node, dict):
+            raise ScenarioError([Problem(f"cannot set {key!r}: {part!r} is not a section", field=key)])
+        node = node.setdefault(part, {})
+    last = parts[-1]
+    if isinstance(node, list) and last.isdigit():
+        node[int(last)] = value
+    elif isinstance(node, dict):
+        node[last] = value
+    else:
+        raise ScenarioError([Problem(f"cannot set {key!r}", field=key)])
+
+
+_TYPE_HINTS = {
+    "missing": "add this field",
+    "extra_forbidden": None,
+    "float_parsing": "expected a number",
+    "float_type": "expected a number",
+    "finite_number": "numbers must be finite (no inf or nan)",
+    "greater_than": "must be positive",
+}
+
+
+def _pydantic_problems(exc: ValidationError, file: str, lines: Mapping[Loc, int], data: Any) -> list[Problem]:
+    from corpet_cosim.scenario import schema
+
+    problems: list[Problem] = []
+    seen: set[tuple[int | None, str, str]] = set()
+    for err in exc.errors():
+        loc: Loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-")))
+        # pydantic adds union member names (e.g. 'str', 'list[str]') to the location: drop them
+        loc = tuple(p for p in loc if not (isinstance(p, str) and ("[" in p or p in {"str", "float", "int"})))
+        msg = err["msg"]
+        hint = _TYPE_HINTS.get(err["type"])
+        if err["type"] == "extra_forbidden" and loc:
+            allowed = _allowed_keys(schema.Scenario, loc[:-1], data)
+            hint = did_you_mean(str(loc[-1]), allowed) if allowed else None
+            known = ", ".join(sorted(allowed)) if allowed else ""
+            msg = f"unknown key {loc[-1]!r}" + (f" (known keys: {known})" if known and not hint else "")
+        if msg.startswith("Value error, "):
+            msg = msg[len("Value error, ") :]
+        line = _line_for(lines, loc)
+        field_name = _dotted(loc)
+        if len(loc) >= 3 and loc[:2] == ("followers", "agents") and (
+            loc not in lines and ("followers", "defaults", *loc[3:]) in lines
+        ):
+            field_name = _dotted(("followers", "defaults", *loc[3:]))
+        key = (line, field_name, msg)
+        if key in seen:
+            continue
+        seen.add(key)
+        problems.append(Problem(msg, file=file, line=line, field=field_name or None, hint=hint))
+    return problems
+
+
+def _allowed_keys(model: Any, loc: Loc, data: Any) -> list[str]:
+    """The keys the schema allows at ``loc`` (for "did you mean" hints)."""
+    from typing import get_args, get_origin
+
+    from pydantic import BaseModel
+
+    current: Any = model
+    for part in loc:
+        if isinstance(part, int):
+            continue
+        if isinstance(current, type) and issubclass(current, BaseModel):
+            fields = {f.alias or n: f for n, f in current.model_fields.items()}
+            if part not in fields:
+                return []
+            current = fields[part].annotation
+        elif get_origin(current) is dict:
+            current = get_args(current)[1]
+        # unwrap Optional / list / Annotated
+        while get_origin(current) is not None and not (
+            isinstance(current, type) and issubclass(current, BaseModel)
+        ):
+            args = [a for a in get_args(current) if a is not type(None)]
+            models = [a for a in args if isinstance(a, type) and issubclass(a, BaseModel)]
+            if get_origin(current) is dict:
+                break
+            current = models[0] if models else (args[-1] if args else None)
+    if isinstance(current, type) and issubclass(current, BaseModel):
+        return [f.alias or n for n, f in current.model_fields.items()]
+    return []
+
+
+def _ticks_problem(value: float, tick: float) -> bool:
+    n = round(value / tick)
+    return abs(n * tick - value) > 1e-9 * max(1.0, abs(value))
+
+
+def semantic_problems(sc: Scenario, file: str, lines: Mapping[Loc, int]) -> list[Problem]:
+    """Cross-field checks the schema alone cannot express."""
+    out: list[Problem] = []
+
+    def add(loc: Loc, message: str, hint: str | None = None) -> None:
+        out.append(Problem(message, file=file, line=_line_for(lines, loc), field=_dotted(loc), hint=hint))
+
+    agents = sc.agent_names
+    for name in agents:
+        if name == LEADER:
+            add(("followers", "agents", name), "'leader' is reserved for the exosystem", "rename the follower")
+        elif not _NAME_RE.match(name):
+            add(("followers", "agents", name), f"agent name {name!r} must start with a letter and use [A-Za-z0-9_-]")
+    tick = sc.time.tick
+    for name in ("control_period", "record_interval", "stop"):
+        if _ticks_problem(getattr(sc.time, name), tick):
+            add(("time", name), f"{getattr(sc.time, name)} is not a multiple of the time base tick {tick:g} s")
+    if sc.time.control_period > sc.time.stop:
+        add(("time", "control_period"), "control_period is longer than the stop time")
+    pairs: set[tuple[str, str]] = set()
+    incoming: dict[str, list[str]] = {a: [] for a in agents}
+    for k, edge in enumerate(sc.network.edges):
+        loc: Loc = ("network", "edges", k)
+        if edge.sender != LEADER and edge.sender not in agents:
+            add((*loc, "from"), f"unknown sender {edge.sender!r}", did_you_mean(edge.sender, [LEADER, *agents]))
+        if edge.to == LEADER:
+            add((*loc, "to"), "the leader receives nothing; edges go from the leader to followers")
+        elif edge.to not in agents:
+            add((*loc, "to"), f"unknown receiver {edge.to!r}", did_you_mean(edge.to, agents))
+        if edge.sender == edge.to:
+            add(loc, f"self-loop {edge.sender} -> {edge.to}", "set the self channel in network.self_periods")
+        if (edge.sender, edge.to) in pairs:
+            add(loc, f"duplicate edge {edge.sender} -> {edge.to}", "each ordered pair may appear once")
+        pairs.add((edge.sender, edge.to))
+        if _ticks_problem(edge.period, tick) or _ticks_problem(edge.phase, tick):
+            add((*loc, "period"), f"period/phase not a multiple of the time base tick {tick:g} s")
+        if edge.to in incoming:
+            incoming[edge.to].append(edge.sender)
+    for name in list(sc.network.self_periods) + list(sc.network.self_phases):
+        if name not in agents:
+            add(("network", "self_periods", name), f"unknown follower {name!r}", did_you_mean(name, agents))
+    for name, period in sc.network.self_periods.items():
+        if _ticks_problem(period, tick):
+            add(("network", "self_periods", name), f"period {period} is not a multiple of the tick {tick:g} s")
+    unreachable = _unreachable(agents, sc.network.edges)
+    if unreachable:
+        add(
+            ("network", "edges"),
+            "the graph has no directed spanning tree rooted at the leader: "
+            f"{', '.join(unreachable)} cannot be reached from the leader",
+            "add edges so that every follower is reachable from the leader",
+        )
+    out += _follower_problems(sc, file, lines)
+    if sc.sensor.enabled and _ticks_problem(sc.sensor.period, tick):
+        add(("sensor", "period"), f"period {sc.sensor.period} is not a multiple of the tick {tick:g} s")
+    return out
+
+
+def _unreachable(agents: list[str], edges: Iterable[Any]) -> list[str]:
+    children: dict[str, list[str]] = {}
+    for e in edges:
+        children.setdefault(e.sender, []).append(e.to)
+    seen = {LEADER}
+    stack = [LEADER]
+    while stack:
+        for nxt in children.get(stack.pop(), []):
+            if nxt not in seen:
+                seen.add(nxt)
+                stack.append(nxt)
+    return [a for a in agents if a not in seen]
+
+
+def _follower_problems(sc: Scenario, file: str, lines: Mapping[Loc, int]) -> list[Problem]:
+    out: list[Problem] = []
+    tick = sc.time.tick
+    for name, f in sc.followers.agents.items():
+        base: Loc = ("followers", "agents", name)
+
+        def add(loc: Loc, message: str, hint: str | None = None, base: Loc = base) -> None:
+            full = (*base, *loc)
+            out.append(Problem(message, file=file, line=_line_for(lines, full), field=_dotted(full), hint=hint))
+
+        n = len(f.plant.outputs)
+        variables = expressions.state_names(n)
+        models = f.models
+        if n > 1 and len(models) not in (1, n):
+            add(("model",), f"the plant has {n} states: give 1 expression (chain of integrators) or {n}")
+        for k, text in enumerate(models):
+            try:
+                expressions.parse(text, variables)
+            except expressions.ExpressionError as exc:
+                add(("model",) if isinstance(f.model, str) else ("model", k), str(exc))
+        if len(f.gains) != n:
+            add(("gain",), f"K_i needs {n} entries for a {n}-state plant, got {len(f.gains)}")
+        if f.disturbance is not None:
+            try:
+                expressions.parse(f.disturbance, ("t",))
+            except expressions.ExpressionError as exc:
+                add(("disturbance",), str(exc))
+        for label, value in (("delay", f.delay), ("delay_estimate", f.D_hat)):
+            if _ticks_problem(value, tick):
+                add((label,), f"{value} is not a multiple of the time base tick {tick:g} s")
+            if value > HUGE:
+                add((label,), f"{value} is too large")
+        if f.delay > sc.time.stop:
+            add(("delay",), f"the delay {f.delay} s is longer than the run ({sc.time.stop} s)")
+    return out
+
+
+def load_scenario(path: str | Path, overrides: Mapping[str, Any] | None = None) -> LoadedScenario:
+    """Read, validate and freeze a scenario. Raises ScenarioError with every problem found."""
+    path = Path(path)
+    file = str(path)
+    text = _read_text(path)
+    data, lines = parse_yaml(text, file)
+    if not isinstance(data, dict):
+        raise ScenarioError(
+            [Problem("the top level must be a map of sections (name, time, leader, ...)", file=file, line=1)]
+        )
+    for key, value in (overrides or {}).items():
+        apply_override(data, key, value)
+    _merge_defaults(data)
+    try:
+        scenario = Scenario.model_validate(data)
+    except ValidationError as exc:
+        raise ScenarioError(_pydantic_problems(exc, file, lines, data)) from None
+    problems = semantic_problems(scenario, file, lines)
+    if problems:
+        raise ScenarioError(problems)
+    return LoadedScenario(scenario=scenario, path=path.resolve(), lines=lines)

@@ -1,0 +1,185 @@
+"""The scenario schema: field names, types and defaults (the one place defaults live).
+
+The field names are a contract (DESIGN.md §5): fields may be added, none renamed.
+Every model is frozen and rejects unknown keys; the loader (``loader.py``) turns
+pydantic's errors into problems with file:line and a "did you mean" hint.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+Probability = Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)]
+
+#: Largest magnitude accepted for any number in a scenario.
+HUGE = 1e12
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+
+
+class TimeConfig(Strict):
+    stop: Positive = Field(description="simulated time at which the run stops (s)")
+    control_period: Positive = Field(0.001, description="controller update period, zero-order hold (s)")
+    record_interval: Positive = Field(0.01, description="interval between recorded signal rows (s)")
+    tick: Positive = Field(1e-6, description="resolution of the integer time base (s)")
+
+    @model_validator(mode="after")
+    def _resolution(self) -> TimeConfig:
+        for name in ("stop", "control_period", "record_interval"):
+            value = getattr(self, name)
+            if value > HUGE:
+                raise ValueError(f"{name} = {value} is too large (at most {HUGE:g})")
+        if self.stop / self.tick > 2**62:
+            raise ValueError("stop / tick is too large for the integer time base; use a larger tick")
+        return self
+
+
+class LeaderConfig(Strict):
+    S: list[list[Finite]] = Field(description="exosystem matrix, v' = S v")
+    v0: list[Finite] = Field(description="initial leader state")
+    F: list[Finite] | None = Field(None, description="output row, y0 = F v (default [1, 0, ...])")
+
+    @model_validator(mode="after")
+    def _shapes(self) -> LeaderConfig:
+        n = len(self.S)
+        if n == 0:
+            raise ValueError("S must be a non-empty square matrix")
+        for k, row in enumerate(self.S):
+            if len(row) != n:
+                raise ValueError(f"S must be square: row {k} has {len(row)} entries, expected {n}")
+        if len(self.v0) != n:
+            raise ValueError(f"v0 has {len(self.v0)} entries but S is {n}x{n}")
+        if self.F is not None and len(self.F) != n:
+            raise ValueError(f"F has {len(self.F)} entries but S is {n}x{n}")
+        return self
+
+    @property
+    def output_row(self) -> list[float]:
+        return list(self.F) if self.F is not None else [1.0] + [0.0] * (len(self.S) - 1)
+
+
+class ChannelImpairments(Strict):
+    latency: NonNegative | None = Field(None, description="delivery latency (s); default: network.latency")
+    jitter: NonNegative | None = Field(None, description="uniform extra latency in [0, jitter] (s)")
+    loss: Probability | None = Field(None, description="probability that a transmission is dropped")
+
+
+class EdgeConfig(ChannelImpairments):
+    sender: str = Field(alias="from", description="sending agent ('leader' or a follower name)")
+    to: str = Field(description="receiving follower")
+    period: Positive = Field(description="sampling period T^ij of this channel (s)")
+    phase: NonNegative = Field(0.0, description="offset of the first sampling instant (s)")
+    weight: Positive = Field(1.0, description="a_ij, the weight of this edge")
+
+
+class NetworkConfig(Strict):
+    edges: list[EdgeConfig] = Field(min_length=1)
+    self_periods: dict[str, Positive] = Field(
+        default_factory=dict, description="period T^ii of each follower's self channel (s)"
+    )
+    self_phases: dict[str, NonNegative] = Field(default_factory=dict)
+    latency: NonNegative = 0.0
+    jitter: NonNegative = 0.0
+    loss: Probability = 0.0
+    seed: int = 1
+
+
+class TriggerConfig(Strict):
+    policy: Literal["petm", "periodic"] = "petm"
+    delta_S: NonNegative = 0.1
+    delta_v: NonNegative = 0.1
+    gamma_S: NonNegative = 0.5
+    gamma_v: NonNegative = 0.5
+
+
+class ObserverConfig(Strict):
+    kappa1: Positive = 3.0
+    kappa2: Positive = 3.0
+    trigger: TriggerConfig = TriggerConfig()
+    max_step: Positive = Field(1e-3, description="largest RK4 step of the observer integration (s)")
+
+
+class PlantConfig(Strict):
+    fmu: str = Field(description="path of an FMI 2.0 FMU, relative to the scenario file")
+    input: str = Field("u", description="the FMU input that receives U_i(t - D_i)")
+    output: str | list[str] = Field("x", description="FMU output(s): the state X_i, regulated one first")
+    disturbance_input: str = Field("d", description="the FMU input that receives the disturbance")
+    parameters: dict[str, Finite] = Field(default_factory=dict)
+    start: dict[str, Finite] = Field(default_factory=dict)
+    interface: Literal["auto", "cs", "me"] = "auto"
+
+    @property
+    def outputs(self) -> list[str]:
+        return [self.output] if isinstance(self.output, str) else list(self.output)
+
+
+class FollowerConfig(Strict):
+    plant: PlantConfig
+    model: str | list[str] = Field(description="the controller's known f_i (expressions)")
+    delay: Positive = Field(description="actuator-channel delay D_i (s)")
+    delay_estimate: NonNegative | None = Field(None, description="D̂_i (s); default: the true delay")
+    gain: Finite | list[Finite] = Field(-5.0, description="K_i (a row vector for high-order plants)")
+    disturbance: str | None = Field(None, description="d_i(t), an expression of t, unknown to the controller")
+    gain_check_range: Positive = Field(5.0, description="|x| range over which sup|f'| is estimated")
+
+    @property
+    def D_hat(self) -> float:
+        return self.delay if self.delay_estimate is None else self.delay_estimate
+
+    @property
+    def models(self) -> list[str]:
+        return [self.model] if isinstance(self.model, str) else list(self.model)
+
+    @property
+    def gains(self) -> list[float]:
+        return [self.gain] if isinstance(self.gain, float | int) else list(self.gain)
+
+
+class FollowersConfig(Strict):
+    defaults: dict[str, object] = Field(default_factory=dict)
+    agents: dict[str, FollowerConfig] = Field(min_length=1)
+
+
+class SensorConfig(ChannelImpairments):
+    enabled: bool = False
+    policy: Literal["petm", "periodic"] = "petm"
+    period: Positive = 0.01
+    phase: NonNegative = 0.0
+    delta_phi: NonNegative = 0.05
+    gamma_phi: NonNegative = 0.5
+    L: Finite = -5.0
+
+
+class ControllerConfig(Strict):
+    predictor: bool = Field(True, description="false: the same law without prediction (D̂ = 0)")
+
+
+class Scenario(Strict):
+    name: str = "scenario"
+    description: str = ""
+    time: TimeConfig
+    leader: LeaderConfig
+    network: NetworkConfig
+    observer: ObserverConfig = ObserverConfig()
+    followers: FollowersConfig
+    sensor: SensorConfig = SensorConfig()
+    controller: ControllerConfig = ControllerConfig()
+
+    @field_validator("name")
+    @classmethod
+    def _name(cls, value: str) -> str:
+        if not value.strip():
+            raise ValueError("name must not be empty")
+        return value
+
+    @property
+    def agent_names(self) -> list[str]:
+        return list(self.followers.agents)
+
