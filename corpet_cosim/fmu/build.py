@@ -10,12 +10,16 @@ and the hash of its sources is unchanged.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import logging
+import os
 import shutil
 import subprocess
+import sys
 import tempfile
 import zipfile
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -73,6 +77,24 @@ def _stamp_path(root: Path, model: str) -> Path:
     return root / "fmus" / ".build" / f"{model}.sha256"
 
 
+@contextlib.contextmanager
+def _redirect_output(path: Path) -> Iterator[None]:
+    """Send this process's stdout/stderr file descriptors (and so CMake's) to a file."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = [os.dup(1), os.dup(2)]
+    with path.open("wb") as fh:
+        os.dup2(fh.fileno(), 1)
+        os.dup2(fh.fileno(), 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            for fd in saved:
+                os.close(fd)
+
+
 def build_model(model: str, root: Path | None = None, force: bool = False) -> BuildResult:
     """Build one FMU if its sources changed (or it is missing); return where it is."""
     from fmpy.build import build_platform_binary
@@ -91,11 +113,14 @@ def build_model(model: str, root: Path | None = None, force: bool = False) -> Bu
             shutil.copy2(path, dest / path.name)
         build_dir = Path(tmp) / "cmake"
         build_dir.mkdir()
+        log_path = Path(tmp) / "build.log"
         try:
-            build_platform_binary(unzipdir, build_dir=build_dir)
+            with _redirect_output(log_path):
+                build_platform_binary(unzipdir, build_dir=build_dir)
         except (subprocess.CalledProcessError, OSError) as exc:
+            tail = log_path.read_text(errors="replace")[-2000:] if log_path.exists() else ""
             raise FmuBuildError(
-                f"compiling {model} failed ({exc}); CMake and a C compiler are needed"
+                f"compiling {model} failed ({exc}); CMake and a C compiler are needed. Build log:\n{tail}"
             ) from exc
         except Exception as exc:  # FMPy's ValidationError for a bad modelDescription.xml
             raise FmuBuildError(f"the sources of {model} are invalid: {exc}") from exc

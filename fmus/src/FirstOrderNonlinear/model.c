@@ -11,7 +11,8 @@ const unsigned int model_state_vr[] = {VR_X};
 const unsigned int model_derivative_vr[] = {VR_DER_X};
 const double model_start[N_REALS] = {0.0, 0.0, 0.0, 0.0, 1.0, 0.1};
 
-int model_derivatives(const double *r, const double *x, double *dx) {
+int model_derivatives(double t, const double *r, const double *x, double *dx) {
+    (void)t;
     dx[0] = r[VR_A] * x[0] + r[VR_B] * sin(x[0]) + r[VR_U] + r[VR_D];
     return 0;
 }

@@ -12,7 +12,8 @@ const unsigned int model_state_vr[] = {VR_X1, VR_X2};
 const unsigned int model_derivative_vr[] = {VR_DER_X1, VR_DER_X2};
 const double model_start[N_REALS] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.5};
 
-int model_derivatives(const double *r, const double *x, double *dx) {
+int model_derivatives(double t, const double *r, const double *x, double *dx) {
+    (void)t;
     dx[0] = x[1];
     dx[1] = -r[VR_C] * sin(x[0]) - r[VR_B] * x[1] + r[VR_U] + r[VR_D];
     return 0;

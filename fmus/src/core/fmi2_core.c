@@ -71,27 +71,38 @@ static void store_states(Instance *inst, const double *x) {
 /* Evaluate the derivatives at the stored states and store them in their slots. */
 static int update_derivatives(Instance *inst) {
     double x[CORE_MAX_STATES], dx[CORE_MAX_STATES];
+    int rc;
     load_states(inst, x);
-    if (model_derivatives(inst->s.r, x, dx) != 0) return -1;
+    rc = model_derivatives(inst->s.time, inst->s.r, x, dx);
+    if (rc != 0) return rc;
     for (size_t k = 0; k < model_n_states; k++) inst->s.r[model_derivative_vr[k]] = dx[k];
     return 0;
 }
 
-/* One classical RK4 step of length h from x (in place). */
-static int rk4_step(const double *r, double *x, double h) {
+/* One classical RK4 step of length h from (t, x), x updated in place; returns the model's code. */
+static int rk4_step(const double *r, double t, double *x, double h) {
     const size_t n = model_n_states;
     double k1[CORE_MAX_STATES], k2[CORE_MAX_STATES], k3[CORE_MAX_STATES], k4[CORE_MAX_STATES];
     double y[CORE_MAX_STATES];
     size_t k;
-    if (model_derivatives(r, x, k1)) return -1;
+    int rc;
+    if ((rc = model_derivatives(t, r, x, k1)) != 0) return rc;
     for (k = 0; k < n; k++) y[k] = x[k] + 0.5 * h * k1[k];
-    if (model_derivatives(r, y, k2)) return -1;
+    if ((rc = model_derivatives(t + 0.5 * h, r, y, k2)) != 0) return rc;
     for (k = 0; k < n; k++) y[k] = x[k] + 0.5 * h * k2[k];
-    if (model_derivatives(r, y, k3)) return -1;
+    if ((rc = model_derivatives(t + 0.5 * h, r, y, k3)) != 0) return rc;
     for (k = 0; k < n; k++) y[k] = x[k] + h * k3[k];
-    if (model_derivatives(r, y, k4)) return -1;
+    if ((rc = model_derivatives(t + h, r, y, k4)) != 0) return rc;
     for (k = 0; k < n; k++) x[k] += h / 6.0 * (k1[k] + 2.0 * k2[k] + 2.0 * k3[k] + k4[k]);
     return 0;
+}
+
+/* The status a model's return code maps to (1: discard, other non-zero: error). */
+static fmi2Status model_status(Instance *inst, int rc, const char *where) {
+    fmi2Status status = rc == 1 ? fmi2Discard : fmi2Error;
+    log_message(inst, status, "logStatusError", "%s: the model could not be evaluated at t = %g", where,
+                inst->s.time);
+    return status;
 }
 
 /* ---------------------------------------------------------------- common API */
@@ -172,7 +183,8 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     Instance *inst = (Instance *)c;
     if (!inst) return fmi2Error;
-    if (update_derivatives(inst)) return fail(inst, "%s", "the model could not be evaluated at the start values");
+    int rc = update_derivatives(inst);
+    if (rc) return model_status(inst, rc, "fmi2ExitInitializationMode");
     inst->phase = PHASE_RUNNING;
     return fmi2OK;
 }
@@ -378,7 +390,8 @@ fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t n
 fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
     Instance *inst = (Instance *)c;
     if (!inst || nx != model_n_states) return fmi2Error;
-    if (update_derivatives(inst)) return fail(inst, "%s", "the model could not be evaluated");
+    int rc = update_derivatives(inst);
+    if (rc) return model_status(inst, rc, "fmi2GetDerivatives");
     for (size_t k = 0; k < nx; k++) derivatives[k] = inst->s.r[model_derivative_vr[k]];
     return fmi2OK;
 }
@@ -425,6 +438,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     double x[CORE_MAX_STATES];
     double n_sub, h;
     long k, n;
+    int rc;
     (void)noSetFMUStatePriorToCurrentPoint;
     if (!inst) return fmi2Error;
     if (inst->phase != PHASE_RUNNING) return fail(inst, "fmi2DoStep: %s", "not in step mode");
@@ -438,12 +452,14 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     load_states(inst, x);
     if (communicationStepSize > 0.0) {
         for (k = 0; k < n; k++) {
-            if (rk4_step(inst->s.r, x, h)) return fail(inst, "fmi2DoStep: %s", "the model could not be evaluated");
+            rc = rk4_step(inst->s.r, currentCommunicationPoint + (double)k * h, x, h);
+            if (rc) return model_status(inst, rc, "fmi2DoStep");
         }
     }
     store_states(inst, x);
     inst->s.time = currentCommunicationPoint + communicationStepSize;
-    if (update_derivatives(inst)) return fail(inst, "fmi2DoStep: %s", "the model could not be evaluated");
+    rc = update_derivatives(inst);
+    if (rc) return model_status(inst, rc, "fmi2DoStep");
     return fmi2OK;
 }
 

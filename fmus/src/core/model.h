@@ -24,11 +24,12 @@ extern const unsigned int model_derivative_vr[];
 /* Start value of every real variable (model_n_reals entries). */
 extern const double model_start[];
 
-/* Right-hand side: dx = f(x, r), where r holds inputs and parameters by value
+/* Right-hand side at time t: dx = f(t, x, r), where r holds inputs and parameters by value
  * reference and x the state vector (which may differ from the states stored in r,
  * e.g. at the stages of a Runge-Kutta step). Returns 0 on success, non-zero when
- * the model cannot be evaluated (the core then reports fmi2Error). */
-int model_derivatives(const double *r, const double *x, double *dx);
+ * the model cannot be evaluated: 1 makes the core report fmi2Discard, any other
+ * value fmi2Error. */
+int model_derivatives(double t, const double *r, const double *x, double *dx);
 
 /* Value reference of the core's own parameter: the maximal internal step of the
  * Co-Simulation integrator (seconds). Models list it in modelDescription.xml. */

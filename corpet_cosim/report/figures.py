@@ -1,0 +1,124 @@
+"""Paper-style figures, rendered from a run folder's saved data (signals.csv, events.csv)."""
+
+from __future__ import annotations
+
+import csv
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def read_signals(path: Path) -> dict[str, np.ndarray]:
+    with path.open(newline="") as fh:
+        reader = csv.reader(fh)
+        header = next(reader)
+        rows = [r for r in reader if len(r) == len(header)]
+    data = np.array(rows, dtype=float) if rows else np.zeros((0, len(header)))
+    return {name: data[:, k] for k, name in enumerate(header)}
+
+
+def read_events(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _agents(signals: dict[str, np.ndarray]) -> list[str]:
+    return [k[2:] for k in signals if k.startswith("y_")]
+
+
+def render_all(run_dir: Path, report: dict[str, Any]) -> list[Path]:
+    """Render every figure of a run folder into ``figures/``; return the files written."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig_dir = run_dir / "figures"
+    fig_dir.mkdir(exist_ok=True)
+    signals = read_signals(run_dir / "signals.csv")
+    events = read_events(run_dir / "events.csv")
+    agents = _agents(signals)
+    written: list[Path] = []
+    t = signals.get("t", np.zeros(0))
+    name = report.get("scenario", "")
+
+    def save(fig: Any, stem: str) -> None:
+        path = fig_dir / f"{stem}.png"
+        fig.tight_layout()
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        written.append(path)
+
+    nv = sum(1 for k in signals if k.startswith("v") and k[1:].isdigit())
+    fig, axes = plt.subplots(nv, 1, figsize=(8, 2.4 * nv), sharex=True, squeeze=False)
+    for k in range(nv):
+        ax = axes[k, 0]
+        ax.plot(t, signals[f"v{k + 1}"], "k", lw=2.2, label=f"leader $v_{k + 1}$")
+        for a in agents:
+            ax.plot(t, signals[f"vhat{k + 1}_{a}"], lw=1, label=rf"$\hat v_{{{k + 1}}}$ {a}")
+        ax.set_ylabel(f"$v_{k + 1}$")
+        ax.grid(alpha=0.3)
+        ax.legend(loc="upper right", fontsize=7, ncol=3)
+    axes[0, 0].set_title(f"{name}: leader state and distributed-observer estimates (cf. paper Fig. 3a)")
+    axes[-1, 0].set_xlabel("time t (s)")
+    save(fig, "observer")
+
+    by_channel: dict[tuple[str, str, str], list[float]] = defaultdict(list)
+    for ev in events:
+        by_channel[(ev["kind"], ev["from"], ev["to"])].append(float(ev["time"]))
+    for kinds, stem, title in (
+        (("observer", "self"), "events", "transmission instants per channel, PETM-A (cf. paper Fig. 3b)"),
+        (("sensor",), "sensor_events", "sensor transmission instants, PETM-B (cf. paper Fig. 6b)"),
+    ):
+        keys = sorted(k for k in by_channel if k[0] in kinds)
+        if not keys:
+            continue
+        fig, ax = plt.subplots(figsize=(8, 0.45 * len(keys) + 1.5))
+        for row, key in enumerate(keys):
+            times = by_channel[key]
+            ax.eventplot([times], lineoffsets=row, linelengths=0.7, linewidths=0.8)
+        labels = [f"{k}: {s}→{r}" if k != "sensor" else f"sensor {s}" for k, s, r in keys]
+        ax.set_yticks(range(len(keys)), labels, fontsize=8)
+        ax.set_xlabel("time t (s)")
+        ax.set_xlim(0, report.get("stop_time", t[-1] if t.size else 1))
+        ax.set_title(f"{name}: {title}", fontsize=9)
+        ax.grid(axis="x", alpha=0.3)
+        save(fig, stem)
+
+    if agents:
+        fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+        ax1.plot(t, signals["y0"], "k", lw=2.2, label="leader $y_0$")
+        for a in agents:
+            ax1.plot(t, signals[f"y_{a}"], lw=1, label=f"$y$ {a}")
+            ax2.plot(t, signals[f"e_{a}"], lw=1, label=f"$e$ {a}")
+        ax1.set_ylabel("output")
+        ax1.set_title(f"{name}: outputs and regulation errors (cf. paper Figs. 4, 5, 7)")
+        ax2.set_ylabel("$e_i = y_i - y_0$")
+        ax2.set_xlabel("time t (s)")
+        for ax in (ax1, ax2):
+            ax.grid(alpha=0.3)
+            ax.legend(loc="upper right", fontsize=7, ncol=3)
+        save(fig, "outputs")
+
+    channels = []
+    for kind in ("observer", "self", "sensor"):
+        for ch in report.get("transmissions", {}).get(kind, {}).get("channels", []):
+            label = f"{ch['from']}→{ch['to']}" if kind != "sensor" else f"sensor {ch['from']}"
+            if kind == "self":
+                label = f"self {ch['from']}"
+            channels.append((label, ch["count"], ch["periodic_count"]))
+    if channels:
+        fig, ax = plt.subplots(figsize=(8, 3.8))
+        x = np.arange(len(channels))
+        ax.bar(x - 0.2, [c[2] for c in channels], 0.4, label="periodic sampling", color="#bbbbbb")
+        ax.bar(x + 0.2, [c[1] for c in channels], 0.4, label="event-triggered (sent)", color="#1f77b4")
+        ax.set_xticks(x, [c[0] for c in channels], rotation=30, ha="right", fontsize=8)
+        ax.set_yscale("log")
+        ax.set_ylabel("transmissions")
+        ax.set_title(f"{name}: transmissions per channel, event-triggered vs periodic")
+        ax.legend(fontsize=8)
+        ax.grid(axis="y", alpha=0.3)
+        save(fig, "transmissions")
+    return written

@@ -1,0 +1,25 @@
+/* FaultyPlant, for testing how faults are reported: x' = -a x + u + d, which fails
+ * from t >= failAt in the way failMode says: 1 discard, 2 error, 3 a NaN state. */
+#include <math.h>
+#include "model.h"
+
+enum { VR_X, VR_DER_X, VR_U, VR_D, VR_A, VR_FAIL_AT, VR_FAIL_MODE, N_REALS };
+
+const char *model_guid = "{5e8b7a10-corpet-faulty-plant-v1}";
+const size_t model_n_reals = N_REALS;
+const size_t model_n_states = 1;
+const unsigned int model_state_vr[] = {VR_X};
+const unsigned int model_derivative_vr[] = {VR_DER_X};
+const double model_start[N_REALS] = {0.0, 0.0, 0.0, 0.0, 1.0, 1.0e300, 0.0};
+
+int model_derivatives(double t, const double *r, const double *x, double *dx) {
+    const int mode = (int)r[VR_FAIL_MODE];
+    if (t >= r[VR_FAIL_AT] && mode != 0) {
+        if (mode == 1) return 1;
+        if (mode == 2) return 2;
+        dx[0] = NAN;
+        return 0;
+    }
+    dx[0] = -r[VR_A] * x[0] + r[VR_U] + r[VR_D];
+    return 0;
+}
