@@ -13,6 +13,8 @@ import shutil
 import tempfile
 import threading
 import zipfile
+import zlib
+from xml.etree import ElementTree
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from typing import Any
@@ -32,8 +34,10 @@ def _error(path: Path, message: str, hint: str | None = None, where: str | None 
     return FmuError([Problem(message, file=str(path), field=where, hint=hint)])
 
 
-def check_archive_entries(path: Path, archive: zipfile.ZipFile, max_bytes: int = MAX_EXTRACTED_BYTES) -> None:
+def check_archive_entries(path: Path, archive: zipfile.ZipFile, max_bytes: int | None = None) -> None:
     """Reject entries that escape the target folder, links, and oversized archives."""
+    if max_bytes is None:
+        max_bytes = MAX_EXTRACTED_BYTES
     infos = archive.infolist()
     if len(infos) > MAX_ENTRIES:
         raise _error(path, f"the archive has {len(infos)} entries, more than the limit of {MAX_ENTRIES}")
@@ -123,6 +127,17 @@ def _read_description(path: Path) -> ModelDescription:
         raise _error(path, f"its modelDescription.xml cannot be read: {exc}") from exc
 
 
+def _fmi_version(path: Path) -> str:
+    """The fmiVersion attribute of the root element, read before any full parse."""
+    try:
+        with zipfile.ZipFile(path) as zf, zf.open("modelDescription.xml") as fh:
+            for _, elem in ElementTree.iterparse(fh, events=("start",)):
+                return str(elem.get("fmiVersion", "unknown"))
+    except ElementTree.ParseError as exc:
+        raise _error(path, f"its modelDescription.xml is not valid XML: {exc}") from exc
+    return "unknown"
+
+
 def open_fmu(path: str | Path) -> FmuArchive:
     """Check an FMU file and extract it (once per process and file)."""
     path = Path(path).resolve()
@@ -152,15 +167,16 @@ def _open_uncached(path: Path) -> FmuArchive:
             bad = zf.testzip()
             if bad is not None:
                 raise _error(path, f"the archive is corrupt (entry {bad!r} fails its checksum)")
-    except zipfile.BadZipFile as exc:
+    except (zipfile.BadZipFile, zlib.error, EOFError) as exc:
         raise _error(path, f"the archive is corrupt: {exc}") from exc
-    md = _read_description(path)
-    if md.fmiVersion != "2.0":
+    version = _fmi_version(path)
+    if version != "2.0":
         raise _error(
             path,
-            f"is an FMI {md.fmiVersion} FMU; corpet_cosim supports FMI 2.0 only",
+            f"is an FMI {version} FMU; corpet_cosim supports FMI 2.0 only",
             "export the model as an FMI 2.0 Co-Simulation or Model Exchange FMU",
         )
+    md = _read_description(path)
     if md.coSimulation is None and md.modelExchange is None:
         raise _error(path, "offers neither Co-Simulation nor Model Exchange")
     platforms = fmpy.supported_platforms(str(path))

@@ -1,0 +1,151 @@
+"""Every way an FMU can be unusable gets a clear, specific error."""
+
+from __future__ import annotations
+
+import shutil
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from corpet_cosim.errors import FmuCallError, FmuError, SimulationError
+from corpet_cosim.fmu import archive as archive_mod
+from corpet_cosim.fmu.archive import open_fmu
+from corpet_cosim.fmu.plant import Plant
+
+
+def _rewrite(src: Path, dst: Path, edit=None, drop=lambda name: False, extra=()) -> Path:
+    """Copy an FMU, editing its modelDescription.xml and dropping/adding entries."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for item in zin.infolist():
+            if drop(item.filename):
+                continue
+            data = zin.read(item.filename)
+            if item.filename == "modelDescription.xml" and edit is not None:
+                data = edit(data.decode()).encode()
+            zout.writestr(item, data)
+        for name, data in extra:
+            zout.writestr(name, data)
+    return dst
+
+
+@pytest.fixture()
+def first_order(fmus):
+    return fmus / "FirstOrderNonlinear.fmu"
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(FmuError, match="does not exist"):
+        open_fmu(tmp_path / "nope.fmu")
+
+
+def test_project_fmu_missing_suggests_build(tmp_path):
+    (tmp_path / "fmus").mkdir()
+    with pytest.raises(FmuError, match="corpet fmu build"):
+        open_fmu(tmp_path / "fmus" / "FirstOrderNonlinear.fmu")
+
+
+def test_directory_instead_of_file(tmp_path):
+    with pytest.raises(FmuError, match="is a directory"):
+        open_fmu(tmp_path)
+
+
+def test_not_a_zip(tmp_path):
+    p = tmp_path / "bad.fmu"
+    p.write_text("hello")
+    with pytest.raises(FmuError, match="not a zip archive"):
+        open_fmu(p)
+
+
+def test_corrupt_archive(tmp_path, first_order):
+    p = tmp_path / "corrupt.fmu"
+    data = bytearray(first_order.read_bytes())
+    # flip bytes inside the first compressed entry, keeping the zip directory intact
+    for k in range(200, 260):
+        data[k] ^= 0xFF
+    p.write_bytes(bytes(data))
+    with pytest.raises(FmuError, match="corrupt"):
+        open_fmu(p)
+
+
+@pytest.mark.parametrize("version", ["1.0", "3.0"])
+def test_unsupported_fmi_version(tmp_path, first_order, version):
+    p = _rewrite(first_order, tmp_path / f"v{version}.fmu",
+                 edit=lambda s: s.replace('fmiVersion="2.0"', f'fmiVersion="{version}"'))
+    with pytest.raises(FmuError, match=rf"FMI {version} FMU; corpet_cosim supports FMI 2.0 only"):
+        open_fmu(p)
+
+
+def test_no_binary_for_this_platform(tmp_path, first_order):
+    p = _rewrite(first_order, tmp_path / "nobin.fmu", drop=lambda n: n.startswith("binaries/"))
+    with pytest.raises(FmuError, match=r"no binary for this platform .*fmpy compile"):
+        open_fmu(p)
+
+
+def test_neither_cs_nor_me(tmp_path, first_order):
+    import re
+
+    def strip(s: str) -> str:
+        s = re.sub(r"<ModelExchange.*?</ModelExchange>", "", s, flags=re.S)
+        return re.sub(r"<CoSimulation.*?</CoSimulation>", "", s, flags=re.S)
+
+    p = _rewrite(first_order, tmp_path / "none.fmu", edit=strip)
+    with pytest.raises(FmuError, match="neither Co-Simulation nor Model Exchange"):
+        open_fmu(p)
+
+
+def test_entry_escaping_the_folder_is_rejected(tmp_path, first_order):
+    p = _rewrite(first_order, tmp_path / "evil.fmu", extra=[("../../evil.txt", b"x")])
+    with pytest.raises(FmuError, match="outside the FMU folder"):
+        open_fmu(p)
+    assert not (tmp_path.parent / "evil.txt").exists()
+
+
+def test_oversized_archive_is_rejected(tmp_path, first_order, monkeypatch):
+    monkeypatch.setattr(archive_mod, "MAX_EXTRACTED_BYTES", 1000)
+    p = shutil.copy(first_order, tmp_path / "big.fmu")
+    with pytest.raises(FmuError, match="unpacks to more than"):
+        open_fmu(p)
+
+
+def test_variable_not_found_suggests_close_names(first_order):
+    with pytest.raises(FmuError, match=r"'uu' is not in this FMU .*did you mean 'u'"):
+        Plant(open_fmu(first_order), agent="f1", inputs=["uu"], outputs=["x"])
+
+
+def test_wrong_causality(first_order):
+    with pytest.raises(FmuError, match=r"input variable 'x' has causality 'output', expected input"):
+        Plant(open_fmu(first_order), agent="f1", inputs=["x"], outputs=["x"])
+
+
+def test_wrong_type(tmp_path, first_order):
+    p = _rewrite(first_order, tmp_path / "int.fmu",
+                 edit=lambda s: s.replace('causality="input" variability="continuous" description="disturbance input"><Real start="0"/>',
+                                          'causality="input" variability="discrete" description="disturbance input"><Integer start="0"/>'))
+    with pytest.raises(FmuError, match=r"'d' has type Integer, expected Real"):
+        Plant(open_fmu(p), agent="f1", inputs=["u", "d"], outputs=["x"])
+
+
+@pytest.mark.parametrize(("mode", "label"), [(1, "discard"), (2, "error")])
+def test_do_step_failure_names_agent_and_time(fmus, mode, label):
+    plant = Plant(open_fmu(fmus / "FaultyPlant.fmu"), agent="f7", inputs=["u"], outputs=["x"],
+                  parameters={"failAt": 0.5, "failMode": float(mode)})
+    plant.step_to(0.25)
+    with pytest.raises(FmuCallError, match=rf"agent f7, FMU FaultyPlant.fmu, t = 0.25 s: fmi2DoStep returned {label}") as info:
+        plant.step_to(1.0)
+    assert info.value.status == mode + 1 and info.value.agent == "f7"
+    plant.close()
+
+
+def test_nan_output_is_a_simulation_error(fmus):
+    plant = Plant(open_fmu(fmus / "FaultyPlant.fmu"), agent="f2", inputs=["u"], outputs=["x"],
+                  parameters={"failAt": 0.1, "failMode": 3.0})
+    with pytest.raises(SimulationError, match=r"agent f2, FMU FaultyPlant.fmu.*output 'x' is nan"):
+        plant.step_to(0.2)
+
+
+def test_instantiation_failure_is_reported(tmp_path, fmus):
+    p = _rewrite(fmus / "FaultyPlant.fmu", tmp_path / "guid.fmu",
+                 edit=lambda s: s.replace("{5e8b7a10-corpet-faulty-plant-v1}", "{wrong-guid}"))
+    with pytest.raises(SimulationError, match=r"agent f3.*could not be instantiated"):
+        Plant(open_fmu(p), agent="f3", inputs=["u"], outputs=["x"])
