@@ -176,8 +176,11 @@ class _Checker:
             raise self.fail(node, "only calls of whitelisted functions by name are allowed")
         name = node.func.id
         if name not in FUNCTIONS:
-            allowed = ", ".join(sorted(FUNCTIONS))
-            raise self.fail(node, f"function {name!r} is not allowed (allowed: {allowed})")
+            from corpet_cosim.errors import did_you_mean
+
+            hint = did_you_mean(name, list(FUNCTIONS))
+            allowed = hint or "allowed: " + ", ".join(sorted(FUNCTIONS))
+            raise self.fail(node, f"function {name!r} is not allowed ({allowed})")
         if node.keywords:
             raise self.fail(node, "keyword arguments are not allowed")
         target, arity = FUNCTIONS[name]

@@ -90,6 +90,15 @@ def _line_for(lines: Mapping[Loc, int], loc: Loc) -> int | None:
     return None
 
 
+def _where(lines: Mapping[Loc, int], loc: Loc) -> tuple[int | None, str]:
+    """(line, dotted field) of ``loc``; a field merged from followers.defaults names the default."""
+    if len(loc) >= 3 and loc[:2] == ("followers", "agents") and loc not in lines:
+        default = ("followers", "defaults", *loc[3:])
+        if default in lines:
+            return lines[default], _dotted(default)
+    return _line_for(lines, loc), _dotted(loc)
+
+
 class _Builder:
     """Build plain data from a composed YAML node, recording lines and problems."""
 
@@ -258,12 +267,7 @@ def _pydantic_problems(exc: ValidationError, file: str, lines: Mapping[Loc, int]
             msg = f"unknown key {loc[-1]!r}" + (f" (known keys: {known})" if known and not hint else "")
         if msg.startswith("Value error, "):
             msg = msg[len("Value error, ") :]
-        line = _line_for(lines, loc)
-        field_name = _dotted(loc)
-        if len(loc) >= 3 and loc[:2] == ("followers", "agents") and (
-            loc not in lines and ("followers", "defaults", *loc[3:]) in lines
-        ):
-            field_name = _dotted(("followers", "defaults", *loc[3:]))
+        line, field_name = _where(lines, loc)
         key = (line, field_name, msg)
         if key in seen:
             continue
@@ -387,8 +391,10 @@ def _follower_problems(sc: Scenario, file: str, lines: Mapping[Loc, int]) -> lis
         base: Loc = ("followers", "agents", name)
 
         def add(loc: Loc, message: str, hint: str | None = None, base: Loc = base) -> None:
-            full = (*base, *loc)
-            out.append(Problem(message, file=file, line=_line_for(lines, full), field=_dotted(full), hint=hint))
+            line, where = _where(lines, (*base, *loc))
+            problem = Problem(message, file=file, line=line, field=where, hint=hint)
+            if problem not in out:
+                out.append(problem)
 
         n = len(f.plant.outputs)
         variables = expressions.state_names(n)
