@@ -63,7 +63,11 @@ class FmuError(ScenarioError):
 
 
 class SimulationError(CorpetError, RuntimeError):
-    """A run-time failure, naming the agent, the FMU and the simulated time."""
+    """A run-time failure, naming the agent, the FMU and the simulated time.
+
+    Its ``args`` are the rendered message alone, so code that re-creates an exception
+    from its args (SimPy does, for errors raised inside processes) can do so.
+    """
 
     exit_code = 1
 
@@ -90,7 +94,7 @@ class FmuCallError(SimulationError):
     def __init__(
         self,
         function: str,
-        status: int,
+        status: int = -1,
         *,
         agent: str | None = None,
         fmu: str | None = None,

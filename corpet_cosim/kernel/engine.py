@@ -442,11 +442,7 @@ class Simulation:
     def _record_process(self) -> Generator[Event, Any, None]:
         interval = self.tb.ticks(self.sc.time.record_interval)
         for tick in range(0, self.stop_ticks + 1, interval):
-            if tick == self.stop_ticks:
-                # the last row, at the stop time itself
-                yield self._at(tick, Phase.RECORD)
-            else:
-                yield self._at(tick, Phase.RECORD)
+            yield self._at(tick, Phase.RECORD)  # the last row is at the stop time itself
             self._record(tick)
             if self._progress is not None:
                 self._progress(self.tb.seconds(tick))
@@ -489,16 +485,14 @@ class Simulation:
         """Run to the stop time. On failure the state up to the failure stays readable."""
         try:
             self.env.run(until=self.stop_ticks + 1)
-        except CorpetError:
-            raise
-        except simpy.core.StopSimulation:  # pragma: no cover - not used
-            pass
+        except CorpetError as exc:
+            # SimPy re-raises a process's exception as a copy made from its args, with the
+            # original as __cause__: raise the original, which knows agent, FMU and time
+            cause = exc.__cause__
+            raise (cause if isinstance(cause, CorpetError) else exc) from None
         self.complete = True
 
     def close(self) -> None:
         for f in self.followers.values():
             f.plant.close()
 
-
-def problems_to_error(problems: list[Problem]) -> ScenarioError:
-    return ScenarioError(problems)

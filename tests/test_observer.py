@@ -1,0 +1,96 @@
+"""The distributed observer's numerics (pure, no kernel) and Theorem 1's bound."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.integrate import solve_ivp
+from scipy.linalg import expm
+
+from corpet_cosim.agents.observer import Broadcast, DistributedObserver, theorem1_bound
+from corpet_cosim.network.trigger import PetmTrigger, threshold
+
+S = np.array([[0.0, 1.0], [-1.0, 0.0]])
+
+
+def test_integration_matches_fine_reference_between_events():
+    """Fixed messages from a neighbour and a self broadcast: RK4 vs solve_ivp of eqs. (6)-(7)."""
+    S_j = np.array([[0.1, 0.9], [-1.1, 0.0]])
+    v_j = np.array([0.3, 0.8])
+    S_i0 = np.array([[0.0, 0.4], [-0.2, 0.1]])
+    v_i0 = np.array([0.5, -0.2])
+    k1, k2 = 3.0, 3.0
+    obs = DistributedObserver(2, k1, k2, {"j": 1.0}, S_hat0=S_i0, v_hat0=v_i0, max_step=1e-3)
+    obs.receive("j", Broadcast(S_j, v_j, 0.0))
+    own = obs.self_broadcast
+    obs.advance_to(0.37)
+    obs.advance_to(1.0)
+
+    def rhs(t, z):
+        Sh = z[:4].reshape(2, 2)
+        vh = z[4:]
+        dS = k1 * (S_j - own.S_hat)
+        vbar_j = expm(S_j * t) @ v_j
+        vbar_i = expm(own.S_hat * t) @ own.v_hat
+        dv = Sh @ vh + k2 * (vbar_j - vbar_i)
+        return np.concatenate([dS.ravel(), dv])
+
+    sol = solve_ivp(rhs, (0, 1.0), np.concatenate([S_i0.ravel(), v_i0]), rtol=1e-12, atol=1e-13)
+    assert np.max(np.abs(obs.S_hat.ravel() - sol.y[:4, -1])) <= 1e-12
+    assert np.max(np.abs(obs.v_hat - sol.y[4:, -1])) <= 1e-9
+
+
+def test_rk4_error_shrinks_at_fourth_order():
+    def run(h):
+        obs = DistributedObserver(2, 3.0, 3.0, {"leader": 1.0}, max_step=h)
+        obs.receive("leader", Broadcast(S, np.array([0.0, 1.0]), 0.0))
+        obs.advance_to(2.0)
+        return obs.v_hat
+
+    ref = run(1e-4)
+    e1 = np.linalg.norm(run(0.04) - ref)
+    e2 = np.linalg.norm(run(0.02) - ref)
+    order = np.log2(e1 / e2)
+    assert 3.5 <= order <= 4.5
+
+
+def test_extrapolation_is_exact_for_the_leader():
+    b = Broadcast(S, np.array([0.0, 1.0]), 0.5)
+    t = 3.2
+    assert np.allclose(b.extrapolate(t), expm(S * (t - 0.5)) @ [0.0, 1.0], atol=1e-15)
+
+
+def test_theorem1_bound_for_the_paper_chain():
+    H = np.array([[1.0, 0, 0, 0], [-1, 1, 0, 0], [0, 0, 1, -1], [0, -1, 0, 1]])
+    b = theorem1_bound(H)
+    assert b["M"] == min(b["M1"], b["M2"], b["M3"])
+    # M1 = 1/(8(2N+5)‖H‖²) by hand
+    assert b["M1"] == pytest.approx(1 / (8 * 13 * np.linalg.norm(H, 2) ** 2))
+    # the paper's κT = 3·0.02 is far above this sufficient bound
+    assert 3 * 0.02 > b["M"]
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    tau=st.floats(0, 50),
+    dv=st.floats(0, 1),
+    delta=st.floats(1e-6, 1),
+    gamma=st.floats(0, 2),
+)
+def test_petm_fires_exactly_when_h_v_positive(tau, dv, delta, gamma):
+    trig = PetmTrigger(delta_S=10.0, delta_v=delta, gamma_S=0.0, gamma_v=gamma)
+    v_ref = np.array([0.2, -0.1])
+    v_now = v_ref + np.array([dv, 0.0])
+    fires = trig.fires(tau, S, S, v_now, v_ref)
+    gap = float(np.hypot(*(v_now - v_ref)))  # ‖v̂(τ) − v̄(τ, t̄)‖ as computed in floating point
+    assert fires == (gap > threshold(delta, gamma, tau))
+    # right after a transmission the reference equals the state: never fires again at once
+    assert not trig.fires(tau, S, S, v_now, v_now)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.floats(0, 20), st.floats(0, 1), st.floats(0, 1))
+def test_threshold_decays_monotonically(tau, extra, gamma):
+    assert threshold(0.1, gamma, tau + extra) <= threshold(0.1, gamma, tau)
