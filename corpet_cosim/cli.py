@@ -112,8 +112,10 @@ class Progress:
 
 def _summary(report: dict[str, Any], out: Path) -> str:
     tx = report["transmissions"]
-    lines = [f"{report['scenario']}: {'complete' if report['complete'] else 'INCOMPLETE'}, "
-             f"{report['simulated_time']:g} s simulated in {report['wall_time_s']:.2f} s"]
+    lines = [
+        f"{report['scenario']}: {'complete' if report['complete'] else 'INCOMPLETE'}, "
+        f"{report['simulated_time']:g} s simulated in {report['wall_time_s']:.2f} s"
+    ]
     for kind in ("observer", "self", "sensor"):
         e = tx[kind]
         if e["periodic_count"]:
@@ -133,7 +135,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from corpet_cosim.runner import run_scenario
 
     progress = Progress(not args.quiet)
-    outcome = run_scenario(args.scenario, args.out, stop=args.stop, progress=progress, figures=not args.no_figures)
+    outcome = run_scenario(
+        args.scenario, args.out, stop=args.stop, progress=progress, figures=not args.no_figures
+    )
     progress.done()
     if not args.quiet:
         print(_summary(outcome.report, outcome.out_dir))
@@ -158,8 +162,10 @@ def _cmd_check(args: argparse.Namespace) -> int:
     th = result.facts.get("theorem1")
     if th:
         verdict = "holds" if th["holds"] else "does not hold (sufficient only)"
-        print(f"  Theorem 1: κT = {th['kappa_T']:.4g}, M = {th['M']:.4g} (M1 {th['M1']:.3g}, "
-              f"M2 {th['M2']:.3g}, M3 {th['M3']:.3g}): {verdict}")
+        print(
+            f"  Theorem 1: κT = {th['kappa_T']:.4g}, M = {th['M']:.4g} (M1 {th['M1']:.3g}, "
+            f"M2 {th['M2']:.3g}, M3 {th['M3']:.3g}): {verdict}"
+        )
     for name, g in result.facts.get("gain_check", {}).items():
         print(f"  {name}: K + ℓ = {g['K']:g} + {g['ell']:.3g} = {g['K_plus_ell']:.3g}")
     for w in result.warnings:
@@ -181,7 +187,9 @@ def _cmd_fmu(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(info, indent=2, default=str))
         return EXIT_OK
-    print(f"{info['file']}\n  FMI {info['fmiVersion']}  model {info['modelName']}  by {info['generationTool']}")
+    print(
+        f"{info['file']}\n  FMI {info['fmiVersion']}  model {info['modelName']}  by {info['generationTool']}"
+    )
     if info["description"]:
         print(f"  {info['description']}")
     print(f"  platforms: {', '.join(info['platforms'])}")

@@ -51,9 +51,13 @@ def check_fmus(loaded: LoadedScenario) -> None:
         except FmuError as exc:
             problems += [loaded.problem((*base, "fmu"), str(p)) for p in exc.problems]
             continue
-        lookups = [(cfg.plant.input, "input", ("input",), "input")]
+        lookups: list[tuple[str, str, tuple[str, ...], str]] = [
+            (cfg.plant.input, "input", ("input",), "input")
+        ]
         if cfg.disturbance is not None:
-            lookups.append((cfg.plant.disturbance_input, "disturbance input", ("input",), "disturbance_input"))
+            lookups.append(
+                (cfg.plant.disturbance_input, "disturbance input", ("input",), "disturbance_input")
+            )
         lookups += [(o, "output", ("output", "local"), "output") for o in cfg.plant.outputs]
         lookups += [(p, "parameter", ("parameter",), "parameters") for p in cfg.plant.parameters]
         lookups += [
@@ -95,7 +99,11 @@ def preflight(loaded: LoadedScenario, *, fmus: bool = True) -> Preflight:
         if n == 1:
             ell = model.derivative_bound(cfg.gain_check_range)
             margin = cfg.gains[0] + ell
-            out.facts.setdefault("gain_check", {})[name] = {"K": cfg.gains[0], "ell": ell, "K_plus_ell": margin}
+            out.facts.setdefault("gain_check", {})[name] = {
+                "K": cfg.gains[0],
+                "ell": ell,
+                "K_plus_ell": margin,
+            }
             if margin >= 0:
                 out.warnings.append(
                     f"{name}: gain condition K_i + ℓ < 0 violated (K_i = {cfg.gains[0]:g}, ℓ ≈ {ell:.3g} "

@@ -10,7 +10,6 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from helpers import SCENARIOS
 
 ROOT = SCENARIOS.parent
@@ -19,6 +18,7 @@ ROOT = SCENARIOS.parent
 def corpet(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [sys.executable, "-m", "corpet_cosim.cli", *args],
+        check=False,
         capture_output=True,
         text=True,
         cwd=cwd or ROOT,
@@ -103,7 +103,9 @@ def test_bad_scenario_exits_2_with_message(tmp_path):
     bad = _short_scenario(tmp_path, lambda s: s.replace("kappa1: 3", "kapa1: 3"))
     result = corpet("run", str(bad), "--out", str(tmp_path / "out"))
     assert result.returncode == 2
-    assert f"{bad}:18: observer.kapa1: unknown key 'kapa1' (did you mean 'kappa1' or 'kappa2'?)" in result.stderr
+    assert (
+        f"{bad}:18: observer.kapa1: unknown key 'kapa1' (did you mean 'kappa1' or 'kappa2'?)" in result.stderr
+    )
     assert "Traceback" not in result.stderr
 
 

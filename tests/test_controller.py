@@ -6,12 +6,12 @@ import math
 
 import numpy as np
 import pytest
+from helpers import simulate, tails
+from scipy.linalg import expm
 
 from corpet_cosim.agents.controller import PredictorController
 from corpet_cosim.agents.kernels import expm_apply
 from corpet_cosim.agents.model import ControllerModel
-from helpers import simulate, tails
-from scipy.linalg import expm
 
 
 def _prediction_error(dt: float, D: float = 0.15, a: float = 1.3) -> float:
@@ -61,10 +61,10 @@ def test_reference_and_feedforward():
     F = np.array([1.0, 0.0])
     v = np.array([0.4, 0.9])
     X, R = ControllerModel(["x + 0.1*sin(x)"], 1).reference(v, S, F)
-    assert X[0] == 0.4 and R == pytest.approx(0.9 - (0.4 + 0.1 * math.sin(0.4)))
+    assert X[0] == 0.4 and pytest.approx(0.9 - (0.4 + 0.1 * math.sin(0.4))) == R
     X, R = ControllerModel(["-sin(x1) - 0.5*x2"], 2).reference(v, S, F)
     assert list(X) == [0.4, 0.9]
-    assert R == pytest.approx(-0.4 - (-math.sin(0.4) - 0.45))
+    assert pytest.approx(-0.4 - (-math.sin(0.4) - 0.45)) == R
     # strict feedback: numeric Lie derivatives agree with the hand-derived reference
     model = ControllerModel(["0.5*x1**2/(1 + x1**2)", "-x2 + 0.2*sin(x1)"], 2)
     X, R = model.reference(v, S, F)
@@ -74,7 +74,7 @@ def test_reference_and_feedforward():
     x2 = yd - g
     x2d = ydd - dg * yd
     assert X[1] == pytest.approx(x2, abs=1e-7)
-    assert R == pytest.approx(x2d - (-x2 + 0.2 * math.sin(y)), abs=1e-6)
+    assert pytest.approx(x2d - (-x2 + 0.2 * math.sin(y)), abs=1e-6) == R
 
 
 # --------------------------------------------------------------- paper scenarios

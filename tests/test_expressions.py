@@ -13,9 +13,17 @@ from corpet_cosim.scenario.expressions import MAX_DEPTH, MAX_LENGTH, ExpressionE
     ("text", "x", "expected"),
     [
         ("x + 0.1*sin(x)", 0.7, 0.7 + 0.1 * math.sin(0.7)),
-        ("0.1*sin(x)*x + cos(x)**2*log(1 + x**2)", -1.3, 0.1 * math.sin(-1.3) * -1.3 + math.cos(-1.3) ** 2 * math.log(1 + 1.69)),
+        (
+            "0.1*sin(x)*x + cos(x)**2*log(1 + x**2)",
+            -1.3,
+            0.1 * math.sin(-1.3) * -1.3 + math.cos(-1.3) ** 2 * math.log(1 + 1.69),
+        ),
         ("-x % 3 + abs(x) + max(x, 2) + min(x, 2)", 1.5, (-1.5 % 3) + 1.5 + 2 + 1.5),
-        ("sqrt(exp(x)) + tanh(x) + atan2(x, 1) + pi + e", 0.2, math.sqrt(math.exp(0.2)) + math.tanh(0.2) + math.atan2(0.2, 1) + math.pi + math.e),
+        (
+            "sqrt(exp(x)) + tanh(x) + atan2(x, 1) + pi + e",
+            0.2,
+            math.sqrt(math.exp(0.2)) + math.tanh(0.2) + math.atan2(0.2, 1) + math.pi + math.e,
+        ),
         ("sign(x) * sat(3*x)", -0.5, -1.0 * -1.0),
     ],
 )

@@ -70,8 +70,11 @@ def test_corrupt_archive(tmp_path, first_order):
 
 @pytest.mark.parametrize("version", ["1.0", "3.0"])
 def test_unsupported_fmi_version(tmp_path, first_order, version):
-    p = _rewrite(first_order, tmp_path / f"v{version}.fmu",
-                 edit=lambda s: s.replace('fmiVersion="2.0"', f'fmiVersion="{version}"'))
+    p = _rewrite(
+        first_order,
+        tmp_path / f"v{version}.fmu",
+        edit=lambda s: s.replace('fmiVersion="2.0"', f'fmiVersion="{version}"'),
+    )
     with pytest.raises(FmuError, match=rf"FMI {version} FMU; corpet_cosim supports FMI 2.0 only"):
         open_fmu(p)
 
@@ -119,33 +122,53 @@ def test_wrong_causality(first_order):
 
 
 def test_wrong_type(tmp_path, first_order):
-    p = _rewrite(first_order, tmp_path / "int.fmu",
-                 edit=lambda s: s.replace('causality="input" variability="continuous" description="disturbance input"><Real start="0"/>',
-                                          'causality="input" variability="discrete" description="disturbance input"><Integer start="0"/>'))
+    p = _rewrite(
+        first_order,
+        tmp_path / "int.fmu",
+        edit=lambda s: s.replace(
+            'causality="input" variability="continuous" description="disturbance input"><Real start="0"/>',
+            'causality="input" variability="discrete" description="disturbance input"><Integer start="0"/>',
+        ),
+    )
     with pytest.raises(FmuError, match=r"'d' has type Integer, expected Real"):
         Plant(open_fmu(p), agent="f1", inputs=["u", "d"], outputs=["x"])
 
 
 @pytest.mark.parametrize(("mode", "label"), [(1, "discard"), (2, "error")])
 def test_do_step_failure_names_agent_and_time(fmus, mode, label):
-    plant = Plant(open_fmu(fmus / "FaultyPlant.fmu"), agent="f7", inputs=["u"], outputs=["x"],
-                  parameters={"failAt": 0.5, "failMode": float(mode)})
+    plant = Plant(
+        open_fmu(fmus / "FaultyPlant.fmu"),
+        agent="f7",
+        inputs=["u"],
+        outputs=["x"],
+        parameters={"failAt": 0.5, "failMode": float(mode)},
+    )
     plant.step_to(0.25)
-    with pytest.raises(FmuCallError, match=rf"agent f7, FMU FaultyPlant.fmu, t = 0.25 s: fmi2DoStep returned {label}") as info:
+    with pytest.raises(
+        FmuCallError, match=rf"agent f7, FMU FaultyPlant.fmu, t = 0.25 s: fmi2DoStep returned {label}"
+    ) as info:
         plant.step_to(1.0)
     assert info.value.status == mode + 1 and info.value.agent == "f7"
     plant.close()
 
 
 def test_nan_output_is_a_simulation_error(fmus):
-    plant = Plant(open_fmu(fmus / "FaultyPlant.fmu"), agent="f2", inputs=["u"], outputs=["x"],
-                  parameters={"failAt": 0.1, "failMode": 3.0})
+    plant = Plant(
+        open_fmu(fmus / "FaultyPlant.fmu"),
+        agent="f2",
+        inputs=["u"],
+        outputs=["x"],
+        parameters={"failAt": 0.1, "failMode": 3.0},
+    )
     with pytest.raises(SimulationError, match=r"agent f2, FMU FaultyPlant.fmu.*output 'x' is nan"):
         plant.step_to(0.2)
 
 
 def test_instantiation_failure_is_reported(tmp_path, fmus):
-    p = _rewrite(fmus / "FaultyPlant.fmu", tmp_path / "guid.fmu",
-                 edit=lambda s: s.replace("{5e8b7a10-corpet-faulty-plant-v1}", "{wrong-guid}"))
+    p = _rewrite(
+        fmus / "FaultyPlant.fmu",
+        tmp_path / "guid.fmu",
+        edit=lambda s: s.replace("{5e8b7a10-corpet-faulty-plant-v1}", "{wrong-guid}"),
+    )
     with pytest.raises(SimulationError, match=r"agent f3.*could not be instantiated"):
         Plant(open_fmu(p), agent="f3", inputs=["u"], outputs=["x"])

@@ -33,7 +33,10 @@ RHS = {
         {"x1": 0.9, "x2": -0.2},
     ),
     "StrictFeedback": (
-        lambda x, u, d: [x[1] + 0.5 * x[0] ** 2 / (1 + x[0] ** 2), -1.0 * x[1] + 0.2 * math.sin(x[0]) + u + d],
+        lambda x, u, d: [
+            x[1] + 0.5 * x[0] ** 2 / (1 + x[0] ** 2),
+            -1.0 * x[1] + 0.2 * math.sin(x[0]) + u + d,
+        ],
         ["x1", "x2"],
         {"x1": 0.5, "x2": 0.1},
     ),
@@ -44,16 +47,29 @@ def _reference(rhs, x0, d=0.05):
     x = np.array(x0, dtype=float)
     out = [x.copy()]
     for k, u in enumerate(INPUTS):
-        sol = solve_ivp(lambda t, y: rhs(y, u, d), (POINTS[k], POINTS[k + 1]), x, rtol=1e-12, atol=1e-13,
-                        method="DOP853")
+        sol = solve_ivp(
+            lambda t, y, u=u: rhs(y, u, d),
+            (POINTS[k], POINTS[k + 1]),
+            x,
+            rtol=1e-12,
+            atol=1e-13,
+            method="DOP853",
+        )
         x = sol.y[:, -1]
         out.append(x.copy())
     return np.array(out)
 
 
 def _simulate(path, outputs, start, interface, d=0.05, parameters=None):
-    plant = Plant(open_fmu(path), agent="test", inputs=["u", "d"], outputs=outputs, start=start,
-                  parameters=parameters or {}, interface=interface)
+    plant = Plant(
+        open_fmu(path),
+        agent="test",
+        inputs=["u", "d"],
+        outputs=outputs,
+        start=start,
+        parameters=parameters or {},
+        interface=interface,
+    )
     got = [np.array(plant.outputs)]
     for k, u in enumerate(INPUTS):
         plant.set_inputs([u, d])
@@ -72,8 +88,9 @@ def test_fmpy_validation_reports_no_problem(fmus, model):
 def test_linear_case_matches_exact_solution(fmus, interface):
     """b = 0: x' = a x + u has x(t1) = e^{a h} x0 + (e^{a h} - 1) u / a on each step."""
     a = 1.0
-    got = _simulate(fmus / "FirstOrderNonlinear.fmu", ["x"], {"x": 1.0}, interface, d=0.0,
-                    parameters={"a": a, "b": 0.0})
+    got = _simulate(
+        fmus / "FirstOrderNonlinear.fmu", ["x"], {"x": 1.0}, interface, d=0.0, parameters={"a": a, "b": 0.0}
+    )
     x = 1.0
     exact = [x]
     for k, u in enumerate(INPUTS):

@@ -11,8 +11,15 @@ from corpet_cosim.errors import ScenarioError
 from corpet_cosim.scenario.loader import load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
-PAPER = ["paper_observer", "paper_matched_delay", "paper_delay_mismatch", "paper_different_delays",
-         "paper_petm_b", "paper_complex_nonlinear", "second_order"]
+PAPER = [
+    "paper_observer",
+    "paper_matched_delay",
+    "paper_delay_mismatch",
+    "paper_different_delays",
+    "paper_petm_b",
+    "paper_complex_nonlinear",
+    "second_order",
+]
 
 BASE = textwrap.dedent(
     """\
@@ -55,7 +62,13 @@ def test_decided_parameters_of_the_paper():
     starts = [sc.followers.agents[a].plant.start["x"] for a in ("f1", "f2", "f3", "f4")]
     assert starts == [1.0, -0.5, 0.8, -1.2]
     f1 = sc.followers.agents["f1"]
-    assert (f1.delay, f1.D_hat, f1.gains, sc.observer.kappa1, sc.observer.kappa2) == (0.15, 0.15, [-5.0], 3, 3)
+    assert (f1.delay, f1.D_hat, f1.gains, sc.observer.kappa1, sc.observer.kappa2) == (
+        0.15,
+        0.15,
+        [-5.0],
+        3,
+        3,
+    )
     mismatch = load_scenario(SCENARIOS / "paper_delay_mismatch.yaml").scenario.followers.agents["f2"]
     assert (mismatch.delay, mismatch.D_hat) == (0.15, 0.2)
 
@@ -75,18 +88,24 @@ def _problems(tmp_path, text):
 
 
 def test_missing_field(tmp_path):
-    probs, p = _problems(tmp_path, BASE.replace("leader: {S: [[0, 1], [-1, 0]], v0: [0, 1]}", "leader: {S: [[0, 1], [-1, 0]]}"))
+    probs, p = _problems(
+        tmp_path, BASE.replace("leader: {S: [[0, 1], [-1, 0]], v0: [0, 1]}", "leader: {S: [[0, 1], [-1, 0]]}")
+    )
     assert probs == [f"{p}:3: leader.v0: Field required (add this field)"]
 
 
 def test_wrong_type(tmp_path):
     probs, p = _problems(tmp_path, BASE.replace("delay: 0.15", "delay: soon"))
-    assert any(s.startswith(f"{p}:12: followers.defaults.delay: Input should be a valid number") for s in probs)
+    assert any(
+        s.startswith(f"{p}:12: followers.defaults.delay: Input should be a valid number") for s in probs
+    )
 
 
 def test_unknown_key_with_did_you_mean(tmp_path):
     probs, p = _problems(tmp_path, BASE.replace("control_period: 0.001", "control_perod: 0.001"))
-    assert probs == [f"{p}:2: time.control_perod: unknown key 'control_perod' (did you mean 'control_period'?)"]
+    assert probs == [
+        f"{p}:2: time.control_perod: unknown key 'control_perod' (did you mean 'control_period'?)"
+    ]
 
 
 def test_bad_matrix_shape(tmp_path):
@@ -95,11 +114,17 @@ def test_bad_matrix_shape(tmp_path):
 
 
 def test_graph_without_spanning_tree(tmp_path):
-    probs, p = _problems(tmp_path, BASE.replace("- {from: f1, to: f2, period: 0.02}", "- {from: f2, to: f1, period: 0.02}"))
+    probs, p = _problems(
+        tmp_path, BASE.replace("- {from: f1, to: f2, period: 0.02}", "- {from: f2, to: f1, period: 0.02}")
+    )
     assert len(probs) == 1
-    assert probs[0].startswith(f"{p}:6: network.edges: the graph has no directed spanning tree rooted at the leader")
+    assert probs[0].startswith(
+        f"{p}:6: network.edges: the graph has no directed spanning tree rooted at the leader"
+    )
     assert "f1, f2 cannot be reached" not in probs[0]
-    probs, p = _problems(tmp_path, BASE.replace("- {from: leader, to: f1, period: 0.01}", "- {from: f2, to: f1, period: 0.01}"))
+    probs, p = _problems(
+        tmp_path, BASE.replace("- {from: leader, to: f1, period: 0.01}", "- {from: f2, to: f1, period: 0.01}")
+    )
     assert "f1, f2 cannot be reached from the leader" in probs[0]
 
 
@@ -117,7 +142,12 @@ def test_all_problems_reported_at_once(tmp_path):
 
 
 def test_semantic_problems(tmp_path):
-    text = BASE.replace("- {from: f1, to: f2, period: 0.02}", "- {from: f1, to: f1, period: 0.02}\n    - {from: leader, to: f2, period: 0.02}\n    - {from: leader, to: f2, period: 0.02}")
+    text = BASE.replace(
+        "- {from: f1, to: f2, period: 0.02}",
+        "- {from: f1, to: f1, period: 0.02}\n"
+        "    - {from: leader, to: f2, period: 0.02}\n"
+        "    - {from: leader, to: f2, period: 0.02}",
+    )
     text = text.replace('model: "x + 0.1*sin(x)"', 'model: "x + os.system(1)"')
     probs, p = _problems(tmp_path, text)
     joined = "\n".join(probs)
@@ -134,7 +164,9 @@ def test_yaml_syntax_error(tmp_path):
 
 def test_python_tags_are_refused(tmp_path):
     probs, p = _problems(tmp_path, BASE.replace("name: t", "name: !!python/object/apply:os.system ['true']"))
-    assert probs[0].startswith(f"{p}:1: name: YAML tag 'tag:yaml.org,2002:python/object/apply:os.system' is not allowed")
+    assert probs[0].startswith(
+        f"{p}:1: name: YAML tag 'tag:yaml.org,2002:python/object/apply:os.system' is not allowed"
+    )
 
 
 def test_empty_file_and_directory(tmp_path):
@@ -146,4 +178,6 @@ def test_empty_file_and_directory(tmp_path):
 
 def test_duplicate_agent(tmp_path):
     probs, p = _problems(tmp_path, BASE + "    f1: {plant: {start: {x: 2.0}}}\n")
-    assert probs == [f"{p}:16: followers.agents.f1: duplicate key 'f1' (each key may appear once; merge the two entries)"]
+    assert probs == [
+        f"{p}:16: followers.agents.f1: duplicate key 'f1' (each key may appear once; merge the two entries)"
+    ]

@@ -69,7 +69,7 @@ def test_theorem1_bound_for_the_paper_chain():
     # M1 = 1/(8(2N+5)‖H‖²) by hand
     assert b["M1"] == pytest.approx(1 / (8 * 13 * np.linalg.norm(H, 2) ** 2))
     # the paper's κT = 3·0.02 is far above this sufficient bound
-    assert 3 * 0.02 > b["M"]
+    assert b["M"] < 3 * 0.02
 
 
 @settings(max_examples=200, deadline=None)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import pytest
-
 from helpers import observer_counts, simulate
 
 
@@ -75,5 +74,7 @@ def test_same_seed_gives_identical_event_log():
     text = a.events.getvalue()
     assert text == b.events.getvalue()
     assert text.count("\n") > 20 and "dropped" in text
-    c = simulate("paper_observer", {"network.loss": 0.1, "network.latency": 0.005, "network.seed": 2}, stop=5.0)
+    c = simulate(
+        "paper_observer", {"network.loss": 0.1, "network.latency": 0.005, "network.seed": 2}, stop=5.0
+    )
     assert c.events.getvalue() != text

@@ -4,15 +4,17 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import simulate, tails
 
 from corpet_cosim.agents.filter import EventTriggeredFilter
 from corpet_cosim.agents.model import ControllerModel
 from corpet_cosim.network.trigger import SensorTrigger
-from helpers import simulate, tails
 
 
 def _sensor(sim):
-    return sum(s.count for s in sim.sensor_stats.values()), sum(s.periodic_count for s in sim.sensor_stats.values())
+    return sum(s.count for s in sim.sensor_stats.values()), sum(
+        s.periodic_count for s in sim.sensor_stats.values()
+    )
 
 
 def test_petm_b_regulates_and_saves_sensor_transmissions():

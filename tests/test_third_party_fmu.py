@@ -27,7 +27,8 @@ SLAVE = textwrap.dedent(
             self.a = -2.0
             self.u = 0.0
             self.x = 1.0
-            self.register_variable(Real("a", causality=Fmi2Causality.parameter, variability=Fmi2Variability.tunable))
+            tunable = Fmi2Variability.tunable
+            self.register_variable(Real("a", causality=Fmi2Causality.parameter, variability=tunable))
             self.register_variable(Real("u", causality=Fmi2Causality.input))
             self.register_variable(Real("x", causality=Fmi2Causality.output))
 
@@ -47,7 +48,8 @@ def python_fmu(tmp_path_factory):
     script.write_text(SLAVE)
     subprocess.run(
         [sys.executable, "-m", "pythonfmu", "build", "-f", str(script), "-d", str(folder)],
-        check=True, capture_output=True,
+        check=True,
+        capture_output=True,
     )
     return folder / "LinearPlant.fmu"
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import simpy
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -18,7 +20,7 @@ def test_periodic_instants_never_drift(k, m, phase):
     stop = period * m + phase * 1e-6 + 1e-6
     ticks = list(tb.instants(period, phase * 1e-6, stop))
     assert ticks[0] == phase
-    assert all(b - a == k for a, b in zip(ticks, ticks[1:], strict=False))
+    assert all(b - a == k for a, b in itertools.pairwise(ticks))
     assert len(ticks) == m + 1
     assert ticks[-1] == phase + m * k  # exact, however many periods
 

@@ -60,7 +60,13 @@ class PredictorController:
             return np.array(x0, dtype=float)
         return np.asarray(
             predict_history(
-                self.model.rhs, np.asarray(x0, dtype=float), self._hist, self._head, self.count, self.first, self.dt
+                self.model.rhs,
+                np.asarray(x0, dtype=float),
+                self._hist,
+                self._head,
+                self.count,
+                self.first,
+                self.dt,
             )
         )
 

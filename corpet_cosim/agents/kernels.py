@@ -25,7 +25,7 @@ def expm_apply(A: np.ndarray, v: np.ndarray) -> np.ndarray:  # pragma: no cover 
         for j in range(n):
             row += abs(A[i, j])
         norm = max(norm, row)
-    steps = max(1, int(math.ceil(norm / 0.5)))
+    steps = max(1, int(math.ceil(norm / 0.5)))  # noqa: RUF046 - numba needs the int
     B = A / steps
     y = v.copy()
     for _ in range(steps):

@@ -35,4 +35,3 @@ def marginal_stability_warning(S: Array, tol: float = 1e-9) -> str | None:
         f"S has eigenvalues off the imaginary axis ({listed}); the paper assumes a marginally "
         "stable exosystem, so the leader's signal grows or decays"
     )
-

@@ -14,10 +14,10 @@ import tempfile
 import threading
 import zipfile
 import zlib
-from xml.etree import ElementTree
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from typing import Any
+from xml.etree import ElementTree
 
 import fmpy
 from fmpy.model_description import ModelDescription, ScalarVariable

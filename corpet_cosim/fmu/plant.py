@@ -68,12 +68,9 @@ class Plant:
         self._log: list[str] = []
         self.kind = self._pick_interface(interface)
         input_vars = [archive.variable(n, role="input", causalities=("input",)) for n in inputs]
-        output_vars = [
-            archive.variable(n, role="output", causalities=("output", "local")) for n in outputs
-        ]
+        output_vars = [archive.variable(n, role="output", causalities=("output", "local")) for n in outputs]
         param_vars = {
-            n: archive.variable(n, role="parameter", causalities=("parameter",))
-            for n in (parameters or {})
+            n: archive.variable(n, role="parameter", causalities=("parameter",)) for n in (parameters or {})
         }
         start_vars = {
             n: archive.variable(n, role="start value", causalities=("output", "local", "input", "parameter"))
@@ -292,9 +289,7 @@ class Plant:
         self._call("fmi2GetReal", self._component, self._out_vr, self._n_out, self._out_val)
         for k in range(self._n_out):
             if not math.isfinite(self._out_val[k]):
-                raise self._sim_error(
-                    f"output {self.output_names[k]!r} is {self._out_val[k]} (not finite)"
-                )
+                raise self._sim_error(f"output {self.output_names[k]!r} is {self._out_val[k]} (not finite)")
 
     @property
     def outputs(self) -> tuple[float, ...]:

@@ -27,14 +27,14 @@ from typing import Any
 import numpy as np
 import simpy
 from numpy.typing import NDArray
-from simpy.events import Event
+from simpy.events import Event, EventPriority
 
 from corpet_cosim.agents.controller import PredictorController
 from corpet_cosim.agents.filter import EventTriggeredFilter
 from corpet_cosim.agents.kernels import expm_apply
 from corpet_cosim.agents.model import ControllerModel
 from corpet_cosim.agents.observer import Broadcast, DistributedObserver
-from corpet_cosim.errors import CorpetError, FmuError, Problem, ScenarioError, SimulationError
+from corpet_cosim.errors import CorpetError, FmuError, ScenarioError, SimulationError
 from corpet_cosim.fmu.archive import open_fmu
 from corpet_cosim.fmu.plant import Plant
 from corpet_cosim.kernel.timebase import Phase, TimeBase
@@ -66,7 +66,7 @@ class PhasedTimeout(Event):
         self.callbacks: list[Any] = []
         self._value = None
         self._ok = True
-        env.schedule(self, int(phase), delay)
+        env.schedule(self, EventPriority(int(phase)), delay)
 
 
 @dataclass
@@ -190,7 +190,11 @@ class Simulation:
         for k, edge in enumerate(sc.network.edges):
             neighbours[edge.to][edge.sender] = edge.weight
             stats = ChannelStats(
-                KIND_OBSERVER, edge.sender, edge.to, edge.period, self._periodic_count(edge.period, edge.phase)
+                KIND_OBSERVER,
+                edge.sender,
+                edge.to,
+                edge.period,
+                self._periodic_count(edge.period, edge.phase),
             )
             self.channels.append(
                 Channel(
@@ -256,15 +260,15 @@ class Simulation:
                 interface=cfg.plant.interface,
             )
         except FmuError as exc:
-            problems = [
-                self.loaded.problem(loc, str(p), hint=None) for p in exc.problems
-            ]
+            problems = [self.loaded.problem(loc, str(p), hint=None) for p in exc.problems]
             raise ScenarioError(problems) from exc
         disturbance = None
         if cfg.disturbance is not None:
             disturbance = expressions.parse(cfg.disturbance, ("t",)).func
         period, phase = self._self_period(name)
-        self.self_stats[name] = ChannelStats(KIND_SELF, name, name, period, self._periodic_count(period, phase))
+        self.self_stats[name] = ChannelStats(
+            KIND_SELF, name, name, period, self._periodic_count(period, phase)
+        )
         filt = None
         if sc.sensor.enabled:
             filt = EventTriggeredFilter(model, sc.sensor.L, self.F)
@@ -367,7 +371,9 @@ class Simulation:
         f = self.followers[name]
         s = self.sc.sensor
         trig = SensorTrigger(s.delta_phi, s.gamma_phi, always=s.policy == "periodic")
-        link = LinkModel(self._impairments(s), self.sc.network.seed, 10_000 + len(self.channels) + self._index(name))
+        link = LinkModel(
+            self._impairments(s), self.sc.network.seed, 10_000 + len(self.channels) + self._index(name)
+        )
         stats = self.sensor_stats[name]
         assert f.filter is not None
         filt = f.filter
@@ -476,7 +482,9 @@ class Simulation:
             if t >= f.metrics.tail_start:
                 m = f.metrics
                 m.observer_tail_v = max(m.observer_tail_v, float(np.linalg.norm(f.observer.v_hat - v)))
-                m.observer_tail_S = max(m.observer_tail_S, float(np.linalg.norm(f.observer.S_hat - self.S, 2)))
+                m.observer_tail_S = max(
+                    m.observer_tail_S, float(np.linalg.norm(f.observer.S_hat - self.S, 2))
+                )
         if self._signals is not None:
             self._signals(row)
 
@@ -495,4 +503,3 @@ class Simulation:
     def close(self) -> None:
         for f in self.followers.values():
             f.plant.close()
-

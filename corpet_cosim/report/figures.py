@@ -28,6 +28,28 @@ def _agents(signals: dict[str, np.ndarray]) -> list[str]:
     return [k[2:] for k in signals if k.startswith("y_")]
 
 
+def _transmission_bars(report: dict[str, Any], name: str, save: Any, plt: Any) -> None:
+    channels = []
+    for kind in ("observer", "self", "sensor"):
+        for ch in report.get("transmissions", {}).get(kind, {}).get("channels", []):
+            label = f"{ch['from']}→{ch['to']}" if kind != "sensor" else f"sensor {ch['from']}"
+            if kind == "self":
+                label = f"self {ch['from']}"
+            channels.append((label, ch["count"], ch["periodic_count"]))
+    if channels:
+        fig, ax = plt.subplots(figsize=(8, 3.8))
+        x = np.arange(len(channels))
+        ax.bar(x - 0.2, [c[2] for c in channels], 0.4, label="periodic sampling", color="#bbbbbb")
+        ax.bar(x + 0.2, [c[1] for c in channels], 0.4, label="event-triggered (sent)", color="#1f77b4")
+        ax.set_xticks(x, [c[0] for c in channels], rotation=30, ha="right", fontsize=8)
+        ax.set_yscale("log")
+        ax.set_ylabel("transmissions")
+        ax.set_title(f"{name}: transmissions per channel, event-triggered vs periodic")
+        ax.legend(fontsize=8)
+        ax.grid(axis="y", alpha=0.3)
+        save(fig, "transmissions")
+
+
 def render_all(run_dir: Path, report: dict[str, Any]) -> list[Path]:
     """Render every figure of a run folder into ``figures/``; return the files written."""
     import matplotlib
@@ -102,23 +124,5 @@ def render_all(run_dir: Path, report: dict[str, Any]) -> list[Path]:
             ax.legend(loc="upper right", fontsize=7, ncol=3)
         save(fig, "outputs")
 
-    channels = []
-    for kind in ("observer", "self", "sensor"):
-        for ch in report.get("transmissions", {}).get(kind, {}).get("channels", []):
-            label = f"{ch['from']}→{ch['to']}" if kind != "sensor" else f"sensor {ch['from']}"
-            if kind == "self":
-                label = f"self {ch['from']}"
-            channels.append((label, ch["count"], ch["periodic_count"]))
-    if channels:
-        fig, ax = plt.subplots(figsize=(8, 3.8))
-        x = np.arange(len(channels))
-        ax.bar(x - 0.2, [c[2] for c in channels], 0.4, label="periodic sampling", color="#bbbbbb")
-        ax.bar(x + 0.2, [c[1] for c in channels], 0.4, label="event-triggered (sent)", color="#1f77b4")
-        ax.set_xticks(x, [c[0] for c in channels], rotation=30, ha="right", fontsize=8)
-        ax.set_yscale("log")
-        ax.set_ylabel("transmissions")
-        ax.set_title(f"{name}: transmissions per channel, event-triggered vs periodic")
-        ax.legend(fontsize=8)
-        ax.grid(axis="y", alpha=0.3)
-        save(fig, "transmissions")
+    _transmission_bars(report, name, save, plt)
     return written

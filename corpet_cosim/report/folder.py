@@ -62,7 +62,9 @@ def render_markdown(report: dict[str, Any], warnings: list[str]) -> str:
     if report.get("error"):
         lines += ["", f"Error: {report['error']}"]
     lines += ["", "## Transmissions", ""]
-    lines.append("| kind | channel | period (s) | sent | periodic | ratio | saving | dropped | min interval (s) |")
+    lines.append(
+        "| kind | channel | period (s) | sent | periodic | ratio | saving | dropped | min interval (s) |"
+    )
     lines.append("|---|---|---|---|---|---|---|---|---|")
     for kind in ("observer", "self", "sensor"):
         entry = report["transmissions"][kind]
@@ -71,7 +73,8 @@ def render_markdown(report: dict[str, Any], warnings: list[str]) -> str:
             saving = f"{100 * (1 - ratio):.1f} %" if ratio is not None else "—"
             lines.append(
                 f"| {kind} | {ch['from']} → {ch['to']} | {_fmt(ch['period'])} | {ch['count']} | "
-                f"{ch['periodic_count']} | {_fmt(ratio)} | {saving} | {ch['dropped']} | {_fmt(ch['min_interval'])} |"
+                f"{ch['periodic_count']} | {_fmt(ratio)} | {saving} | {ch['dropped']} | "
+                f"{_fmt(ch['min_interval'])} |"
             )
         if entry["channels"]:
             ratio = entry["ratio"]
@@ -81,7 +84,10 @@ def render_markdown(report: dict[str, Any], warnings: list[str]) -> str:
                 f"{_fmt(ratio)} | {saving} | {entry['dropped']} | |"
             )
     lines += ["", "## Regulation (e_i = y_i − y0; tail: t ≥ stop/2)", ""]
-    lines.append("| agent | max abs error | tail max abs error | IAE | settling time (|e| ≤ 0.02) | observer tail ‖v̂−v‖ |")
+    lines.append(
+        "| agent | max abs error | tail max abs error | IAE | settling time (|e| ≤ 0.02) "
+        "| observer tail ‖v̂−v‖ |"
+    )
     lines.append("|---|---|---|---|---|---|")
     obs = report["observer_error"]["agents"]
     for name, r in report["regulation"]["agents"].items():

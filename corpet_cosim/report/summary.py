@@ -40,7 +40,7 @@ def channel_entry(stats: ChannelStats, stop: float) -> dict[str, Any]:
         "max_interval": float(intervals.max()) if intervals.size else None,
     }
     if intervals.size:
-        multiples = Counter(int(round(x / stats.period)) for x in intervals)
+        multiples = Counter(round(x / stats.period) for x in intervals)
         entry["intervals_by_period_multiple"] = {str(k): multiples[k] for k in sorted(multiples)}
     else:
         entry["intervals_by_period_multiple"] = {}

@@ -167,9 +167,7 @@ class _Checker:
 
         hint = did_you_mean(name, [*self.variables, *CONSTANTS, *FUNCTIONS])
         allowed = ", ".join(self.variables) or "none"
-        raise self.fail(
-            node, f"unknown name {name!r} (variables: {allowed})" + (f"; {hint}" if hint else "")
-        )
+        raise self.fail(node, f"unknown name {name!r} (variables: {allowed})" + (f"; {hint}" if hint else ""))
 
     def _call(self, node: ast.Call, depth: int) -> str:
         if not isinstance(node.func, ast.Name):
@@ -224,6 +222,7 @@ def parse(text: str, variables: Sequence[str]) -> Expression:
         text=text,
         variables=tuple(variables),
         body=body,
-        source=source, func=namespace["_expr"], used=frozenset(checker.used)
+        source=source,
+        func=namespace["_expr"],
+        used=frozenset(checker.used),
     )
-

@@ -158,7 +158,9 @@ def _read_text(path: Path) -> str:
         raise ScenarioError([Problem("is a directory, expected a scenario .yaml file", file=str(path))])
     size = path.stat().st_size
     if size > MAX_FILE_BYTES:
-        raise ScenarioError([Problem(f"the file is {size} bytes, more than {MAX_FILE_BYTES}", file=str(path))])
+        raise ScenarioError(
+            [Problem(f"the file is {size} bytes, more than {MAX_FILE_BYTES}", file=str(path))]
+        )
     try:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:
@@ -180,7 +182,14 @@ def parse_yaml(text: str, file: str) -> tuple[Any, dict[Loc, int]]:
         mark = exc.problem_mark
         line = mark.line + 1 if mark is not None else None
         raise ScenarioError(
-            [Problem(f"YAML syntax error: {exc.problem}", file=file, line=line, hint="check indentation and quotes")]
+            [
+                Problem(
+                    f"YAML syntax error: {exc.problem}",
+                    file=file,
+                    line=line,
+                    hint="check indentation and quotes",
+                )
+            ]
         ) from exc
     except yaml.YAMLError as exc:
         raise ScenarioError([Problem(f"YAML error: {exc}", file=file)]) from exc
@@ -322,40 +331,31 @@ def semantic_problems(sc: Scenario, file: str, lines: Mapping[Loc, int]) -> list
     agents = sc.agent_names
     for name in agents:
         if name == LEADER:
-            add(("followers", "agents", name), "'leader' is reserved for the exosystem", "rename the follower")
+            add(
+                ("followers", "agents", name), "'leader' is reserved for the exosystem", "rename the follower"
+            )
         elif not _NAME_RE.match(name):
-            add(("followers", "agents", name), f"agent name {name!r} must start with a letter and use [A-Za-z0-9_-]")
+            add(
+                ("followers", "agents", name),
+                f"agent name {name!r} must start with a letter and use [A-Za-z0-9_-]",
+            )
     tick = sc.time.tick
     for name in ("control_period", "record_interval", "stop"):
         if _ticks_problem(getattr(sc.time, name), tick):
-            add(("time", name), f"{getattr(sc.time, name)} is not a multiple of the time base tick {tick:g} s")
+            add(
+                ("time", name), f"{getattr(sc.time, name)} is not a multiple of the time base tick {tick:g} s"
+            )
     if sc.time.control_period > sc.time.stop:
         add(("time", "control_period"), "control_period is longer than the stop time")
-    pairs: set[tuple[str, str]] = set()
-    incoming: dict[str, list[str]] = {a: [] for a in agents}
-    for k, edge in enumerate(sc.network.edges):
-        loc: Loc = ("network", "edges", k)
-        if edge.sender != LEADER and edge.sender not in agents:
-            add((*loc, "from"), f"unknown sender {edge.sender!r}", did_you_mean(edge.sender, [LEADER, *agents]))
-        if edge.to == LEADER:
-            add((*loc, "to"), "the leader receives nothing; edges go from the leader to followers")
-        elif edge.to not in agents:
-            add((*loc, "to"), f"unknown receiver {edge.to!r}", did_you_mean(edge.to, agents))
-        if edge.sender == edge.to:
-            add(loc, f"self-loop {edge.sender} -> {edge.to}", "set the self channel in network.self_periods")
-        if (edge.sender, edge.to) in pairs:
-            add(loc, f"duplicate edge {edge.sender} -> {edge.to}", "each ordered pair may appear once")
-        pairs.add((edge.sender, edge.to))
-        if _ticks_problem(edge.period, tick) or _ticks_problem(edge.phase, tick):
-            add((*loc, "period"), f"period/phase not a multiple of the time base tick {tick:g} s")
-        if edge.to in incoming:
-            incoming[edge.to].append(edge.sender)
+    out += _edge_problems(sc, file, lines)
     for name in list(sc.network.self_periods) + list(sc.network.self_phases):
         if name not in agents:
             add(("network", "self_periods", name), f"unknown follower {name!r}", did_you_mean(name, agents))
     for name, period in sc.network.self_periods.items():
         if _ticks_problem(period, tick):
-            add(("network", "self_periods", name), f"period {period} is not a multiple of the tick {tick:g} s")
+            add(
+                ("network", "self_periods", name), f"period {period} is not a multiple of the tick {tick:g} s"
+            )
     unreachable = _unreachable(agents, sc.network.edges)
     if unreachable:
         add(
@@ -367,6 +367,37 @@ def semantic_problems(sc: Scenario, file: str, lines: Mapping[Loc, int]) -> list
     out += _follower_problems(sc, file, lines)
     if sc.sensor.enabled and _ticks_problem(sc.sensor.period, tick):
         add(("sensor", "period"), f"period {sc.sensor.period} is not a multiple of the tick {tick:g} s")
+    return out
+
+
+def _edge_problems(sc: Scenario, file: str, lines: Mapping[Loc, int]) -> list[Problem]:
+    out: list[Problem] = []
+    agents = sc.agent_names
+    tick = sc.time.tick
+
+    def add(loc: Loc, message: str, hint: str | None = None) -> None:
+        out.append(Problem(message, file=file, line=_line_for(lines, loc), field=_dotted(loc), hint=hint))
+
+    pairs: set[tuple[str, str]] = set()
+    for k, edge in enumerate(sc.network.edges):
+        loc: Loc = ("network", "edges", k)
+        if edge.sender != LEADER and edge.sender not in agents:
+            add(
+                (*loc, "from"),
+                f"unknown sender {edge.sender!r}",
+                did_you_mean(edge.sender, [LEADER, *agents]),
+            )
+        if edge.to == LEADER:
+            add((*loc, "to"), "the leader receives nothing; edges go from the leader to followers")
+        elif edge.to not in agents:
+            add((*loc, "to"), f"unknown receiver {edge.to!r}", did_you_mean(edge.to, agents))
+        if edge.sender == edge.to:
+            add(loc, f"self-loop {edge.sender} -> {edge.to}", "set the self channel in network.self_periods")
+        if (edge.sender, edge.to) in pairs:
+            add(loc, f"duplicate edge {edge.sender} -> {edge.to}", "each ordered pair may appear once")
+        pairs.add((edge.sender, edge.to))
+        if _ticks_problem(edge.period, tick) or _ticks_problem(edge.phase, tick):
+            add((*loc, "period"), f"period/phase not a multiple of the time base tick {tick:g} s")
     return out
 
 

@@ -182,4 +182,3 @@ class Scenario(Strict):
     @property
     def agent_names(self) -> list[str]:
         return list(self.followers.agents)
-
