@@ -23,7 +23,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from corpet_cosim.agents.kernels import expm_apply, predict_history
+from corpet_cosim.agents.kernels import expm_apply
 from corpet_cosim.agents.model import ControllerModel
 
 Array = NDArray[np.float64]
@@ -59,8 +59,7 @@ class PredictorController:
         if self.count == 0:
             return np.array(x0, dtype=float)
         return np.asarray(
-            predict_history(
-                self.model.rhs,
+            self.model.predict_history(
                 np.asarray(x0, dtype=float),
                 self._hist,
                 self._head,

@@ -16,6 +16,33 @@ from numba import njit
 
 
 @njit(cache=True)
+def expm_matrix(A: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """expm(A) for a small matrix: Taylor series on A / 2^s, then s squarings."""
+    n = A.shape[0]
+    norm = 0.0
+    for i in range(n):
+        row = 0.0
+        for j in range(n):
+            row += abs(A[i, j])
+        norm = max(norm, row)
+    s = 0
+    while norm > 0.25 and s < 60:
+        norm *= 0.5
+        s += 1
+    B = A / (2.0**s)
+    E = np.eye(n)
+    term = np.eye(n)
+    for k in range(1, 20):
+        term = (term @ B) / k
+        E += term
+        if np.abs(term).max() <= 1e-17 * np.abs(E).max():
+            break
+    for _ in range(s):
+        E = E @ E
+    return E
+
+
+@njit(cache=True)
 def expm_apply(A: np.ndarray, v: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
     """expm(A) @ v by a Taylor series with scaling (accurate to ~1e-15 relative)."""
     n = A.shape[0]
@@ -25,6 +52,8 @@ def expm_apply(A: np.ndarray, v: np.ndarray) -> np.ndarray:  # pragma: no cover 
         for j in range(n):
             row += abs(A[i, j])
         norm = max(norm, row)
+    if norm > 4.0:
+        return expm_matrix(A) @ v
     steps = max(1, int(math.ceil(norm / 0.5)))  # noqa: RUF046 - numba needs the int
     B = A / steps
     y = v.copy()
@@ -46,39 +75,58 @@ def expm_apply(A: np.ndarray, v: np.ndarray) -> np.ndarray:  # pragma: no cover 
 
 
 @njit(cache=True)
-def predict_history(
-    rhs: Any, x0: np.ndarray, hist: np.ndarray, head: int, count: int, first: float, dt: float
-) -> np.ndarray:  # pragma: no cover - compiled
-    """Integrate x' = rhs(x, u) over the stored input history with one RK4 step per sample.
+def observer_steps(
+    values: np.ndarray,
+    half: np.ndarray,
+    full: np.ndarray,
+    signs: np.ndarray,
+    S_hat: np.ndarray,
+    dS: np.ndarray,
+    v_hat: np.ndarray,
+    kappa2: float,
+    h: float,
+    n_steps: int,
+) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover - compiled
+    """``n_steps`` RK4 steps of paper eq. (7) with Ŝ linear (eq. (6)) and exact extrapolations.
 
-    ``hist`` is a ring buffer whose newest sample sits at ``head - 1``; the ``count``
-    newest samples are used, oldest first, the oldest for ``first`` seconds and the
-    others for ``dt`` each (the zero-order hold of a digital controller).
+    ``values[m]`` is the extrapolation v̄ of track m at the current time, ``half[m]`` and
+    ``full[m]`` its propagators over h/2 and h, ``signs[m]`` its weight in the coupling
+    (a_ij for neighbours, −Σ_j a_ij for the follower's own last broadcast).
     """
-    n = x0.shape[0]
-    cap = hist.shape[0]
-    x = x0.copy()
-    k1 = np.empty(n)
-    k2 = np.empty(n)
-    k3 = np.empty(n)
-    k4 = np.empty(n)
-    y = np.empty(n)
-    for j in range(count):
-        u = hist[(head - count + j) % cap]
-        h = first if j == 0 else dt
-        rhs(x, u, k1)
-        for i in range(n):
-            y[i] = x[i] + 0.5 * h * k1[i]
-        rhs(y, u, k2)
-        for i in range(n):
-            y[i] = x[i] + 0.5 * h * k2[i]
-        rhs(y, u, k3)
-        for i in range(n):
-            y[i] = x[i] + h * k3[i]
-        rhs(y, u, k4)
-        for i in range(n):
-            x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-    return x
+    m, nv = values.shape
+    S = S_hat.copy()
+    v = v_hat.copy()
+    w0 = np.empty(nv)
+    wm = np.empty(nv)
+    w1 = np.empty(nv)
+    for _ in range(n_steps):
+        w0[:] = 0.0
+        wm[:] = 0.0
+        w1[:] = 0.0
+        for k in range(m):
+            cur = values[k].copy()
+            mid = half[k] @ cur
+            nxt = full[k] @ cur
+            for i in range(nv):
+                w0[i] += signs[k] * cur[i]
+                wm[i] += signs[k] * mid[i]
+                w1[i] += signs[k] * nxt[i]
+            values[k, :] = nxt
+        Sm = S + 0.5 * h * dS
+        S1 = S + h * dS
+        a1 = S @ v + kappa2 * w0
+        a2 = Sm @ (v + 0.5 * h * a1) + kappa2 * wm
+        a3 = Sm @ (v + 0.5 * h * a2) + kappa2 * wm
+        a4 = S1 @ (v + h * a3) + kappa2 * w1
+        v = v + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        S = S1
+    return S, v
+
+
+@njit(cache=True)
+def spectral_norm(A: np.ndarray) -> float:  # pragma: no cover - compiled
+    """‖A‖₂, the largest singular value (sqrt of the largest eigenvalue of AᵀA)."""
+    return math.sqrt(max(0.0, np.linalg.eigvalsh(A.T @ A)[-1]))
 
 
 @njit(cache=True)
@@ -91,15 +139,93 @@ def _sat(x: float) -> float:  # pragma: no cover - compiled
     return -1.0 if x < -1.0 else (1.0 if x > 1.0 else x)
 
 
-_RHS_CACHE: dict[str, Callable[..., None]] = {}
+_PREDICT_VECTOR = """
+def _predict(x0, hist, head, count, first, dt):
+    n = x0.shape[0]
+    cap = hist.shape[0]
+    x = x0.copy()
+    k1 = np.empty(n)
+    k2 = np.empty(n)
+    k3 = np.empty(n)
+    k4 = np.empty(n)
+    y = np.empty(n)
+    idx = head - count
+    if idx < 0:
+        idx += cap
+    h = first
+    for _ in range(count):
+        u = hist[idx]
+        idx += 1
+        if idx == cap:
+            idx = 0
+        _rhs(x, u, k1)
+        for i in range(n):
+            y[i] = x[i] + 0.5 * h * k1[i]
+        _rhs(y, u, k2)
+        for i in range(n):
+            y[i] = x[i] + 0.5 * h * k2[i]
+        _rhs(y, u, k3)
+        for i in range(n):
+            y[i] = x[i] + h * k3[i]
+        _rhs(y, u, k4)
+        for i in range(n):
+            x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        h = dt
+    return x
+"""
+
+_PREDICT_SCALAR = """
+def _predict(x0, hist, head, count, first, dt):
+    cap = hist.shape[0]
+    x = x0[0]
+    idx = head - count
+    if idx < 0:
+        idx += cap
+    h = first
+    for _ in range(count):
+        u = hist[idx]
+        idx += 1
+        if idx == cap:
+            idx = 0
+        k1 = _rhs1(x, u)
+        k2 = _rhs1(x + 0.5 * h * k1, u)
+        k3 = _rhs1(x + 0.5 * h * k2, u)
+        k4 = _rhs1(x + h * k3, u)
+        x += h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        h = dt
+    out = np.empty(1)
+    out[0] = x
+    return out
+"""
+
+_RHS_CACHE: dict[str, tuple[Callable[..., None], Callable[..., np.ndarray]]] = {}
 
 
-def compile_rhs(source: str) -> Callable[..., None]:
-    """JIT-compile a generated ``_rhs(x, u, out)`` (made by ``agents.model`` from checked trees)."""
-    fn = _RHS_CACHE.get(source)
-    if fn is None:
-        namespace: dict[str, Any] = {"_m": math, "_sign": _sign, "_sat": _sat}
+def compile_rhs(
+    source: str, scalar_source: str | None = None
+) -> tuple[Callable[..., None], Callable[..., np.ndarray]]:
+    """JIT-compile a generated ``_rhs(x, u, out)`` (made by ``agents.model`` from checked
+    trees) and the predictor over the stored input history specialised to it.
+
+    The predictor integrates x' = rhs(x, u) with one RK4 step per stored sample: ``hist``
+    is a ring buffer whose newest sample sits at ``head - 1``; the ``count`` newest samples
+    are used, oldest first, the oldest for ``first`` seconds and the others for ``dt``
+    (the zero-order hold of a digital controller). For a scalar model, ``scalar_source``
+    defines ``_rhs1(x, u) -> float`` and the loop runs on floats. Both are cached per
+    source within the process.
+    """
+    key = source + (scalar_source or "")
+    pair = _RHS_CACHE.get(key)
+    if pair is None:
+        namespace: dict[str, Any] = {"_m": math, "np": np, "_sign": _sign, "_sat": _sat}
         exec(compile(source, "<corpet model>", "exec"), namespace)  # generated code only
-        fn = njit(namespace["_rhs"])
-        _RHS_CACHE[source] = fn
-    return fn
+        namespace["_rhs"] = njit(namespace["_rhs"])
+        if scalar_source is not None:
+            exec(compile(scalar_source, "<corpet model>", "exec"), namespace)
+            namespace["_rhs1"] = njit(namespace["_rhs1"])
+            exec(compile(_PREDICT_SCALAR, "<corpet predictor>", "exec"), namespace)
+        else:
+            exec(compile(_PREDICT_VECTOR, "<corpet predictor>", "exec"), namespace)
+        pair = (namespace["_rhs"], njit(namespace["_predict"]))
+        _RHS_CACHE[key] = pair
+    return pair

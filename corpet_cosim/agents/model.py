@@ -44,7 +44,11 @@ class ControllerModel:
         else:
             self.f = list(parsed)
         self.chain = all(fk is None for fk in self.f[:-1])
-        self.rhs = compile_rhs(self._rhs_source(names))
+        scalar = None
+        if n == 1:
+            f1 = self.f[0]
+            scalar = f"def _rhs1(_a0, u):\n    return {f1.body if f1 is not None else '0.0'} + u\n"
+        self.rhs, self.predict_history = compile_rhs(self._rhs_source(names), scalar)
 
     def _rhs_source(self, names: Sequence[str]) -> str:
         lines = ["def _rhs(x, u, out):"]

@@ -24,7 +24,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg import expm
+
+from corpet_cosim.agents.kernels import expm_apply, expm_matrix, observer_steps
 
 Array = NDArray[np.float64]
 
@@ -43,25 +44,14 @@ class Broadcast:
         key = round(h, 12)
         phi = self._cache.get(key)
         if phi is None:
-            phi = np.asarray(expm(self.S_hat * h))
+            phi = np.asarray(expm_matrix(self.S_hat * h))
             if len(self._cache) < 64:
                 self._cache[key] = phi
         return phi
 
     def extrapolate(self, t: float) -> Array:
         """v̄_j(t, t̄) = expm(Ŝ_j(t̄) (t − t̄)) v̂_j(t̄)."""
-        return np.asarray(expm(self.S_hat * (t - self.t_bar)) @ self.v_hat)
-
-
-class _Track:
-    """A broadcast and its extrapolation v̄ kept current at the observer's time."""
-
-    __slots__ = ("broadcast", "value", "weight")
-
-    def __init__(self, broadcast: Broadcast, t: float, weight: float) -> None:
-        self.broadcast = broadcast
-        self.weight = weight
-        self.value = broadcast.extrapolate(t)
+        return np.asarray(expm_apply(self.S_hat * (t - self.t_bar), self.v_hat))
 
 
 class DistributedObserver:
@@ -86,19 +76,30 @@ class DistributedObserver:
         self.S_hat = np.zeros((nv, nv)) if S_hat0 is None else np.array(S_hat0, dtype=float)
         self.v_hat = np.zeros(nv) if v_hat0 is None else np.array(v_hat0, dtype=float)
         self.degree = float(sum(neighbours.values()))
+        # one track per in-neighbour, the follower's own last broadcast last; before anything
+        # is delivered, a neighbour's data is taken as zero (Ŝ_j = 0, v̂_j = 0)
+        self._index = {j: k for k, j in enumerate(neighbours)}
         zero = Broadcast(np.zeros((nv, nv)), np.zeros(nv), 0.0)
-        # before anything is delivered, a neighbour's data is taken as zero (Ŝ_j = 0, v̂_j = 0)
-        self._tracks: dict[str, _Track] = {j: _Track(zero, 0.0, a) for j, a in neighbours.items()}
-        self._self = _Track(Broadcast(self.S_hat.copy(), self.v_hat.copy(), 0.0), 0.0, self.degree)
+        self._broadcasts: list[Broadcast] = [zero] * len(neighbours)
+        self._broadcasts.append(Broadcast(self.S_hat.copy(), self.v_hat.copy(), 0.0))
+        self._signs = np.array([*neighbours.values(), -self.degree], dtype=float)
+        self._weights = np.abs(self._signs)
+        m = len(self._broadcasts)
+        self._values = np.array([b.extrapolate(0.0) for b in self._broadcasts]).reshape(m, nv)
+        self._props: dict[float, tuple[Array, Array]] = {}
         self._dS = np.zeros((nv, nv))
         self._refresh_rate()
 
     # ---------------------------------------------------------------- events
+    def _set_track(self, k: int, message: Broadcast) -> None:
+        self._broadcasts[k] = message
+        self._values[k] = message.extrapolate(self.t)
+        self._props.clear()
+        self._refresh_rate()
+
     def receive(self, sender: str, message: Broadcast) -> None:
         """A transmission from in-neighbour ``sender`` arrives (at the observer's time)."""
-        track = self._tracks[sender]
-        self._tracks[sender] = _Track(message, self.t, track.weight)
-        self._refresh_rate()
+        self._set_track(self._index[sender], message)
 
     def broadcast(self) -> Broadcast:
         """Ŝ_i(t), v̂_i(t) and t, as a transmission would carry them."""
@@ -106,30 +107,30 @@ class DistributedObserver:
 
     def set_self_broadcast(self, message: Broadcast) -> None:
         """Record i's own last broadcast (the self channel i → i, t̄^ii)."""
-        self._self = _Track(message, self.t, self.degree)
-        self._refresh_rate()
+        self._set_track(len(self._broadcasts) - 1, message)
 
     @property
     def self_broadcast(self) -> Broadcast:
-        return self._self.broadcast
+        return self._broadcasts[-1]
 
     def _refresh_rate(self) -> None:
         # eq. (6): the right-hand side of Ŝ_i is constant between events
         acc = np.zeros((self.nv, self.nv))
-        for tr in self._tracks.values():
-            acc += tr.weight * tr.broadcast.S_hat
-        acc -= self.degree * self._self.broadcast.S_hat
+        for sign, b in zip(self._signs, self._broadcasts, strict=True):
+            acc += sign * b.S_hat
         self._dS = self.kappa1 * acc
 
     # ----------------------------------------------------------- integration
-    def _coupling(self, values: list[Array]) -> Array:
-        acc = np.zeros(self.nv)
-        for tr, val in zip(self._all_tracks(), values, strict=True):
-            acc += tr.weight * val
-        return acc
-
-    def _all_tracks(self) -> list[_Track]:
-        return [*self._tracks.values(), self._self]
+    def _propagators(self, h: float) -> tuple[Array, Array]:
+        key = round(h, 12)
+        props = self._props.get(key)
+        if props is None:
+            half = np.array([b.propagator(0.5 * h) for b in self._broadcasts])
+            full = np.array([b.propagator(h) for b in self._broadcasts])
+            props = (half, full)
+            if len(self._props) < 16:
+                self._props[key] = props
+        return props
 
     def advance_to(self, t: float) -> None:
         """Integrate eqs. (6)-(7) from the current time to ``t``."""
@@ -138,37 +139,15 @@ class DistributedObserver:
             return
         n = max(1, math.ceil(span / self.max_step - 1e-9))
         h = span / n
-        tracks = self._all_tracks()
-        signs = [tr.weight for tr in tracks[:-1]] + [-tracks[-1].weight]
-        half = [tr.broadcast.propagator(0.5 * h) for tr in tracks]
-        full = [tr.broadcast.propagator(h) for tr in tracks]
-        k2 = self.kappa2
-        dS = self._dS
-        for _ in range(n):
-            w0 = np.zeros(self.nv)
-            wm = np.zeros(self.nv)
-            w1 = np.zeros(self.nv)
-            for tr, s, ph, pf in zip(tracks, signs, half, full, strict=True):
-                w0 += s * tr.value
-                wm += s * (ph @ tr.value)
-                nxt = pf @ tr.value
-                w1 += s * nxt
-                tr.value = nxt
-            S0 = self.S_hat
-            Sm = S0 + 0.5 * h * dS
-            S1 = S0 + h * dS
-            v = self.v_hat
-            a1 = S0 @ v + k2 * w0
-            a2 = Sm @ (v + 0.5 * h * a1) + k2 * wm
-            a3 = Sm @ (v + 0.5 * h * a2) + k2 * wm
-            a4 = S1 @ (v + h * a3) + k2 * w1
-            self.v_hat = v + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-            self.S_hat = S1
+        half, full = self._propagators(h)
+        self.S_hat, self.v_hat = observer_steps(
+            self._values, half, full, self._signs, self.S_hat, self._dS, self.v_hat, self.kappa2, h, n
+        )
         self.t = t
 
     def self_extrapolation(self, t: float) -> Array:
         """v̄_i(t, t̄^ii): i's own last broadcast extrapolated to ``t`` (used by PETM-B)."""
-        return self._self.broadcast.extrapolate(t)
+        return self.self_broadcast.extrapolate(t)
 
 
 def theorem1_bound(H: Array) -> dict[str, float]:

@@ -21,6 +21,8 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from corpet_cosim.agents.kernels import spectral_norm
+
 Array = NDArray[np.float64]
 
 
@@ -45,10 +47,12 @@ class PetmTrigger:
     gamma_v: float
 
     def h_S(self, tau: float, S_now: Array, S_ref: Array) -> float:
-        return float(np.linalg.norm(S_now - S_ref, 2)) - threshold(self.delta_S, self.gamma_S, tau)
+        return spectral_norm(S_now - S_ref) - threshold(self.delta_S, self.gamma_S, tau)
 
     def h_v(self, tau: float, v_now: Array, v_ref: Array) -> float:
-        return float(np.linalg.norm(v_now - v_ref)) - threshold(self.delta_v, self.gamma_v, tau)
+        return math.sqrt(float((v_now - v_ref) @ (v_now - v_ref))) - threshold(
+            self.delta_v, self.gamma_v, tau
+        )
 
     def fires(self, tau: float, S_now: Array, S_ref: Array | None, v_now: Array, v_ref: Array | None) -> bool:
         if S_ref is None or v_ref is None:
