@@ -77,10 +77,28 @@ class PredictorController:
 
     def update(self, x: Array, S_hat: Array, v_hat: Array) -> float:
         """Compute U_i(t) from the state (estimate) x at t and the observer's Ŝ_i, v̂_i."""
+        control = self.model.control
+        if control is not None:  # chain of integrators: the whole update is compiled
+            U, P1 = control(
+                x,
+                self._hist,
+                self._head,
+                self.count,
+                self.first,
+                self.dt,
+                S_hat,
+                v_hat,
+                self.D_hat,
+                self.F,
+                self.K,
+            )
+            return self._store(float(U), P1)
         P1 = self.predict(x)
         v_p = expm_apply(S_hat * self.D_hat, v_hat) if self.D_hat > 0 else v_hat
         X_ref, R = self.model.reference(v_p, S_hat, self.F)
-        U = float(self.K @ (P1 - X_ref)) + R
+        return self._store(float(self.K @ (P1 - X_ref)) + R, P1)
+
+    def _store(self, U: float, P1: Array) -> float:
         self._hist[self._head] = U
         self._head = (self._head + 1) % self._cap
         self.last_prediction = P1

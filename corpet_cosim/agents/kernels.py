@@ -44,7 +44,8 @@ def expm_matrix(A: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
 
 @njit(cache=True)
 def expm_apply(A: np.ndarray, v: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
-    """expm(A) @ v by a Taylor series with scaling (accurate to ~1e-15 relative)."""
+    """expm(A) @ v: a Taylor series on A / s applied s times (scaling and squaring of the
+    matrix when ‖A‖ is large); accurate to ~1e-15 relative."""
     n = A.shape[0]
     norm = 0.0
     for i in range(n):
@@ -55,22 +56,28 @@ def expm_apply(A: np.ndarray, v: np.ndarray) -> np.ndarray:  # pragma: no cover 
     if norm > 4.0:
         return expm_matrix(A) @ v
     steps = max(1, int(math.ceil(norm / 0.5)))  # noqa: RUF046 - numba needs the int
-    B = A / steps
+    scale = 1.0 / steps
     y = v.copy()
+    term = np.empty(n)
+    nxt = np.empty(n)
     for _ in range(steps):
-        term = y.copy()
-        acc = y.copy()
+        for i in range(n):
+            term[i] = y[i]
         for k in range(1, 30):
-            term = (B @ term) / k
-            acc += term
             small = 0.0
             big = 0.0
             for i in range(n):
-                small = max(small, abs(term[i]))
-                big = max(big, abs(acc[i]))
+                acc = 0.0
+                for j in range(n):
+                    acc += A[i, j] * term[j]
+                nxt[i] = acc * scale / k
+            for i in range(n):
+                term[i] = nxt[i]
+                y[i] += nxt[i]
+                small = max(small, abs(nxt[i]))
+                big = max(big, abs(y[i]))
             if small <= 1e-17 * max(big, 1e-300):
                 break
-        y = acc
     return y
 
 
@@ -198,12 +205,31 @@ def _predict(x0, hist, head, count, first, dt):
     return out
 """
 
-_RHS_CACHE: dict[str, tuple[Callable[..., None], Callable[..., np.ndarray]]] = {}
+_CONTROL_CHAIN = """
+def _control(x0, hist, head, count, first, dt, S, v, D_hat, F, K):
+    P1 = _predict(x0, hist, head, count, first, dt)
+    if D_hat > 0.0:
+        vp = expm_apply(S * D_hat, v)
+    else:
+        vp = v.copy()
+    n = x0.shape[0]
+    X = np.empty(n)
+    w = vp.copy()
+    for k in range(n):
+        X[k] = F @ w
+        w = S @ w
+    U = (F @ w) - _fn(X)
+    for k in range(n):
+        U += K[k] * (P1[k] - X[k])
+    return U, P1
+"""
+
+_RHS_CACHE: dict[str, Any] = {}
 
 
 def compile_rhs(
-    source: str, scalar_source: str | None = None
-) -> tuple[Callable[..., None], Callable[..., np.ndarray]]:
+    source: str, scalar_source: str | None = None, fn_source: str | None = None
+) -> tuple[Callable[..., None], Callable[..., np.ndarray], Callable[..., tuple[float, np.ndarray]] | None]:
     """JIT-compile a generated ``_rhs(x, u, out)`` (made by ``agents.model`` from checked
     trees) and the predictor over the stored input history specialised to it.
 
@@ -211,13 +237,20 @@ def compile_rhs(
     is a ring buffer whose newest sample sits at ``head - 1``; the ``count`` newest samples
     are used, oldest first, the oldest for ``first`` seconds and the others for ``dt``
     (the zero-order hold of a digital controller). For a scalar model, ``scalar_source``
-    defines ``_rhs1(x, u) -> float`` and the loop runs on floats. Both are cached per
-    source within the process.
+    defines ``_rhs1(x, u) -> float`` and the loop runs on floats. For a chain of
+    integrators ``fn_source`` defines ``_fn(x)`` = f_n(x) and a whole control update
+    (``agents.controller``) is compiled too. All are cached per source within the process.
     """
-    key = source + (scalar_source or "")
+    key = source + (scalar_source or "") + (fn_source or "")
     pair = _RHS_CACHE.get(key)
     if pair is None:
-        namespace: dict[str, Any] = {"_m": math, "np": np, "_sign": _sign, "_sat": _sat}
+        namespace: dict[str, Any] = {
+            "_m": math,
+            "np": np,
+            "_sign": _sign,
+            "_sat": _sat,
+            "expm_apply": expm_apply,
+        }
         exec(compile(source, "<corpet model>", "exec"), namespace)  # generated code only
         namespace["_rhs"] = njit(namespace["_rhs"])
         if scalar_source is not None:
@@ -226,6 +259,13 @@ def compile_rhs(
             exec(compile(_PREDICT_SCALAR, "<corpet predictor>", "exec"), namespace)
         else:
             exec(compile(_PREDICT_VECTOR, "<corpet predictor>", "exec"), namespace)
-        pair = (namespace["_rhs"], njit(namespace["_predict"]))
+        namespace["_predict"] = njit(namespace["_predict"])
+        control = None
+        if fn_source is not None:
+            exec(compile(fn_source, "<corpet model>", "exec"), namespace)
+            namespace["_fn"] = njit(namespace["_fn"])
+            exec(compile(_CONTROL_CHAIN, "<corpet control>", "exec"), namespace)
+            control = njit(namespace["_control"])
+        pair = (namespace["_rhs"], namespace["_predict"], control)
         _RHS_CACHE[key] = pair
     return pair

@@ -48,7 +48,12 @@ class ControllerModel:
         if n == 1:
             f1 = self.f[0]
             scalar = f"def _rhs1(_a0, u):\n    return {f1.body if f1 is not None else '0.0'} + u\n"
-        self.rhs, self.predict_history = compile_rhs(self._rhs_source(names), scalar)
+        fn = None
+        if self.chain:
+            fl = self.f[-1]
+            fn = "def _fn(x):\n" + "".join(f"    _a{k} = x[{k}]\n" for k in range(n))
+            fn += f"    return {fl.body if fl is not None else '0.0'}\n"
+        self.rhs, self.predict_history, self.control = compile_rhs(self._rhs_source(names), scalar, fn)
 
     def _rhs_source(self, names: Sequence[str]) -> str:
         lines = ["def _rhs(x, u, out):"]

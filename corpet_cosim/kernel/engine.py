@@ -31,7 +31,7 @@ from simpy.events import Event, EventPriority
 
 from corpet_cosim.agents.controller import PredictorController
 from corpet_cosim.agents.filter import EventTriggeredFilter
-from corpet_cosim.agents.kernels import expm_apply
+from corpet_cosim.agents.kernels import expm_apply, spectral_norm
 from corpet_cosim.agents.model import ControllerModel
 from corpet_cosim.agents.observer import Broadcast, DistributedObserver
 from corpet_cosim.errors import CorpetError, FmuError, ScenarioError, SimulationError
@@ -423,15 +423,24 @@ class Simulation:
             U = ctrl.update(x_est, obs.S_hat, obs.v_hat)
             if not math.isfinite(U):
                 raise SimulationError("the control input is not finite", agent=name, time=t)
-            self._schedule_release(f, tick, U)
+            self._schedule_release(f, tick, U, period)
             if f.disturbance is not None:
                 f.plant.set_input(1, f.disturbance(t))
             y0 = float(self.F @ self.leader_state(tick))
             f.metrics.add(t, float(x[0]) - y0, dt, band)
             self.time = t
 
-    def _schedule_release(self, f: Follower, tick: int, U: float) -> None:
+    def _schedule_release(self, f: Follower, tick: int, U: float, period: int) -> None:
+        """Queue U for release D_i later. When D_i is a multiple of the control period the
+        release falls on a control instant: it is applied at the end of that instant's
+        control event, which is the same as a PLANT-phase event since nothing else reads
+        or changes this plant in between; otherwise it gets a PLANT-phase event of its own."""
         release = f.delay_line.push(tick, U)
+        if f.delay_ticks % period == 0:
+            if tick >= f.delay_ticks:
+                f.u_applied = f.delay_line.release(tick)
+                f.plant.set_input(0, f.u_applied)
+            return
         if release >= self.stop_ticks:
             return
         ev = self._at(release, Phase.PLANT)
@@ -481,10 +490,9 @@ class Simulation:
                 row.append(f"{f.filter.x_hat:.9g}")
             if t >= f.metrics.tail_start:
                 m = f.metrics
-                m.observer_tail_v = max(m.observer_tail_v, float(np.linalg.norm(f.observer.v_hat - v)))
-                m.observer_tail_S = max(
-                    m.observer_tail_S, float(np.linalg.norm(f.observer.S_hat - self.S, 2))
-                )
+                dv = f.observer.v_hat - v
+                m.observer_tail_v = max(m.observer_tail_v, math.sqrt(float(dv @ dv)))
+                m.observer_tail_S = max(m.observer_tail_S, spectral_norm(f.observer.S_hat - self.S))
         if self._signals is not None:
             self._signals(row)
 

@@ -1,0 +1,224 @@
+"""Benchmarks of DESIGN.md §6, printed as one table of ratios measured in this run.
+
+    .venv/bin/python benchmarks/run_all.py [--quick]
+
+1. paper scenario (paper_matched_delay.yaml, 4 followers, 20 s, 1 ms): wall time of the
+   simulation and of a whole ``corpet run`` (files and figures included), and the ratio to
+   the FMU floor: the same plant FMUs stepped through the same communication points with
+   FMPy alone (set input, doStep, get output every control period), measured here too;
+2. scaling: N = 4, 16, 64, 256 followers on a seeded sparse random digraph with a spanning
+   tree (average in-degree 2), 10 s: wall time, events/s, peak memory (each N in its own
+   process), and the fitted exponent of wall time against N;
+3. predictor update cost for 150 and 1500 history samples (µs).
+
+Not part of the test suite: machines here are shared, so numbers are for comparison
+within one run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import random
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from corpet_cosim.fmu.build import build_all  # noqa: E402
+from corpet_cosim.kernel.engine import Simulation  # noqa: E402
+from corpet_cosim.scenario.loader import load_scenario  # noqa: E402
+
+PAPER = ROOT / "scenarios" / "paper_matched_delay.yaml"
+
+
+def fmu_floor(stop: float, dt: float) -> float:
+    """Step the paper's four plant FMUs through the same points with FMPy alone."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    path = str(ROOT / "fmus" / "FirstOrderNonlinear.fmu")
+    md = read_model_description(path)
+    unzipdir = extract(path)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmus = []
+    for k, x0 in enumerate([1.0, -0.5, 0.8, -1.2]):
+        fmu = FMU2Slave(
+            guid=md.guid,
+            unzipDirectory=unzipdir,
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName=f"f{k}",
+        )
+        fmu.instantiate()
+        fmu.setupExperiment(startTime=0.0)
+        fmu.setReal([vr["x"], vr["a"], vr["b"]], [x0, 1.0, 0.1])
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        fmus.append(fmu)
+    steps = round(stop / dt)
+    t0 = time.perf_counter()
+    for n in range(steps):
+        t = n * dt
+        for fmu in fmus:
+            fmu.setReal([vr["u"]], [0.0])
+            fmu.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
+            fmu.getReal([vr["x"]])
+    wall = time.perf_counter() - t0
+    for fmu in fmus:
+        fmu.terminate()
+        fmu.freeInstance()
+    return wall
+
+
+def paper_benchmark() -> dict[str, float]:
+    loaded = load_scenario(PAPER)
+    warm = Simulation(loaded, stop=0.5)  # JIT compilation happens here, outside the timing
+    warm.run()
+    warm.close()
+    t0 = time.perf_counter()
+    sim = Simulation(loaded)
+    sim.run()
+    sim_wall = time.perf_counter() - t0
+    sim.close()
+    from corpet_cosim.runner import run_scenario
+
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        run_scenario(loaded, Path(tmp) / "run")
+        run_wall = time.perf_counter() - t0
+    floor = fmu_floor(loaded.scenario.time.stop, loaded.scenario.time.control_period)
+    return {"simulation_s": sim_wall, "corpet_run_s": run_wall, "fmu_floor_s": floor, "ratio": sim_wall / floor}
+
+
+def random_scenario(n: int, stop: float, seed: int, folder: Path) -> Path:
+    """A sparse random digraph with a spanning tree from the leader, average in-degree 2."""
+    rng = random.Random(seed)
+    names = [f"a{k}" for k in range(n)]
+    edges = [("leader", names[0])]
+    for k in range(1, n):  # a random spanning tree
+        edges.append((names[rng.randrange(k)], names[k]))
+    extra = n  # one more in-edge per follower on average
+    pairs = set(edges)
+    while extra > 0:
+        i, j = rng.randrange(n), rng.randrange(n)
+        if i != j and (names[i], names[j]) not in pairs:
+            pairs.add((names[i], names[j]))
+            edges.append((names[i], names[j]))
+            extra -= 1
+    periods = [0.01, 0.02]
+    lines = [
+        f"name: scale-{n}",
+        f"time: {{stop: {stop}, control_period: 0.001, record_interval: 0.1}}",
+        "leader: {S: [[0, 1], [-1, 0]], v0: [0, 1]}",
+        "network:",
+        "  edges:",
+    ]
+    lines += [f"    - {{from: {a}, to: {b}, period: {rng.choice(periods)}}}" for a, b in edges]
+    lines += ["  self_periods: {" + ", ".join(f"{a}: {rng.choice(periods)}" for a in names) + "}"]
+    lines += [
+        "followers:",
+        "  defaults:",
+        f"    plant: {{fmu: {ROOT / 'fmus' / 'FirstOrderNonlinear.fmu'}, input: u, output: x}}",
+        '    model: "x + 0.1*sin(x)"',
+        "    delay: 0.15",
+        "    gain: -5",
+        "  agents:",
+    ]
+    lines += [f"    {a}: {{plant: {{start: {{x: {rng.uniform(-1.5, 1.5):.3f}}}}}}}" for a in names]
+    path = folder / f"scale_{n}.yaml"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _scaling_child(path: str) -> None:
+    """Run one scaling point in this process and print its numbers as JSON."""
+    import resource
+
+    loaded = load_scenario(path)
+    warm = Simulation(loaded, stop=0.01)
+    warm.run()
+    warm.close()
+    t0 = time.perf_counter()
+    sim = Simulation(loaded)
+    sim.run()
+    wall = time.perf_counter() - t0
+    events = sim.env._eid  # events scheduled by SimPy (its own counter)
+    sim.close()
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(json.dumps({"wall_s": wall, "events": int(next(events)), "peak_mib": peak}))
+
+
+def scaling_benchmark(sizes: list[int], stop: float) -> list[dict[str, float]]:
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in sizes:
+            path = random_scenario(n, stop, seed=n, folder=Path(tmp))
+            out = subprocess.run(
+                [sys.executable, __file__, "--child", str(path)], capture_output=True, text=True, check=True
+            )
+            data = json.loads(out.stdout.strip().splitlines()[-1])
+            data["n"] = n
+            data["events_per_s"] = data["events"] / data["wall_s"]
+            rows.append(data)
+    return rows
+
+
+def predictor_benchmark() -> dict[int, float]:
+    from corpet_cosim.agents.model import ControllerModel
+
+    model = ControllerModel(["x + 0.1*sin(x)"], 1)
+    x = np.array([0.3])
+    out = {}
+    for count in (150, 1500):
+        hist = np.random.default_rng(1).random(count + 1)
+        model.predict_history(x, hist, 0, count, 0.001, 0.001)
+        reps = 20000 if count == 150 else 4000
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            model.predict_history(x, hist, 0, count, 0.001, 0.001)
+        out[count] = (time.perf_counter() - t0) / reps * 1e6
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--quick", action="store_true", help="scaling up to N = 64 only")
+    parser.add_argument("--child", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child:
+        _scaling_child(args.child)
+        return
+    build_all(ROOT)
+    print("corpet_cosim benchmarks (DESIGN.md §6)")
+    pred = predictor_benchmark()
+    print(f"predictor update: {pred[150]:.1f} µs at 150 samples (target ≤ 10), {pred[1500]:.1f} µs at 1500")
+    paper = paper_benchmark()
+    print(
+        f"paper scenario 4 × 20 s: simulation {paper['simulation_s']:.2f} s (target ≤ 3), "
+        f"corpet run with files and figures {paper['corpet_run_s']:.2f} s; "
+        f"FMU floor (FMPy alone) {paper['fmu_floor_s']:.2f} s; ratio {paper['ratio']:.2f} (target ≤ 5)"
+    )
+    sizes = [4, 16, 64] if args.quick else [4, 16, 64, 256]
+    rows = scaling_benchmark(sizes, stop=10.0)
+    print(f"{'N':>5} {'wall (s)':>9} {'events/s':>10} {'peak MiB':>9}   (10 s simulated)")
+    for r in rows:
+        print(f"{r['n']:>5} {r['wall_s']:>9.2f} {r['events_per_s']:>10.0f} {r['peak_mib']:>9.0f}")
+    ns = np.log([r["n"] for r in rows])
+    ws = np.log([r["wall_s"] for r in rows])
+    slope = float(np.polyfit(ns, ws, 1)[0])
+    print(f"fitted growth exponent of wall time in N: {slope:.2f} (linear = 1.00)")
+    if 256 in sizes:
+        w256 = next(r["wall_s"] for r in rows if r["n"] == 256)
+        print(f"256 followers × 10 s: {w256:.1f} s (target ≤ 60)")
+    print(f"ratio wall/N between N={rows[0]['n']} and N={rows[-1]['n']}: "
+          f"{(rows[-1]['wall_s'] / rows[-1]['n']) / (rows[0]['wall_s'] / rows[0]['n']):.2f}")
+
+
+if __name__ == "__main__":
+    main()
