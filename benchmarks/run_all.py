@@ -93,7 +93,12 @@ def paper_benchmark() -> dict[str, float]:
         run_scenario(loaded, Path(tmp) / "run")
         run_wall = time.perf_counter() - t0
     floor = fmu_floor(loaded.scenario.time.stop, loaded.scenario.time.control_period)
-    return {"simulation_s": sim_wall, "corpet_run_s": run_wall, "fmu_floor_s": floor, "ratio": sim_wall / floor}
+    return {
+        "simulation_s": sim_wall,
+        "corpet_run_s": run_wall,
+        "fmu_floor_s": floor,
+        "ratio": sim_wall / floor,
+    }
 
 
 def random_scenario(n: int, stop: float, seed: int, folder: Path) -> Path:
@@ -216,8 +221,10 @@ def main() -> None:
     if 256 in sizes:
         w256 = next(r["wall_s"] for r in rows if r["n"] == 256)
         print(f"256 followers × 10 s: {w256:.1f} s (target ≤ 60)")
-    print(f"ratio wall/N between N={rows[0]['n']} and N={rows[-1]['n']}: "
-          f"{(rows[-1]['wall_s'] / rows[-1]['n']) / (rows[0]['wall_s'] / rows[0]['n']):.2f}")
+    print(
+        f"ratio wall/N between N={rows[0]['n']} and N={rows[-1]['n']}: "
+        f"{(rows[-1]['wall_s'] / rows[-1]['n']) / (rows[0]['wall_s'] / rows[0]['n']):.2f}"
+    )
 
 
 if __name__ == "__main__":

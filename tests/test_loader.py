@@ -119,7 +119,7 @@ def test_graph_without_spanning_tree(tmp_path):
     )
     assert len(probs) == 1
     assert probs[0].startswith(
-        f"{p}:6: network.edges: the graph has no directed spanning tree rooted at the leader"
+        f"{p}:5: network.edges: the graph has no directed spanning tree rooted at the leader"
     )
     assert "f1, f2 cannot be reached" not in probs[0]
     probs, p = _problems(

@@ -37,7 +37,7 @@ def _transmission_bars(report: dict[str, Any], name: str, save: Any, plt: Any) -
                 label = f"self {ch['from']}"
             channels.append((label, ch["count"], ch["periodic_count"]))
     if channels:
-        fig, ax = plt.subplots(figsize=(8, 3.8))
+        fig, ax = plt.subplots(figsize=(9.5, 3.8))
         x = np.arange(len(channels))
         ax.bar(x - 0.2, [c[2] for c in channels], 0.4, label="periodic sampling", color="#bbbbbb")
         ax.bar(x + 0.2, [c[1] for c in channels], 0.4, label="event-triggered (sent)", color="#1f77b4")
@@ -45,7 +45,7 @@ def _transmission_bars(report: dict[str, Any], name: str, save: Any, plt: Any) -
         ax.set_yscale("log")
         ax.set_ylabel("transmissions")
         ax.set_title(f"{name}: transmissions per channel, event-triggered vs periodic")
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
         ax.grid(axis="y", alpha=0.3)
         save(fig, "transmissions")
 
@@ -74,7 +74,7 @@ def render_all(run_dir: Path, report: dict[str, Any]) -> list[Path]:
         written.append(path)
 
     nv = sum(1 for k in signals if k.startswith("v") and k[1:].isdigit())
-    fig, axes = plt.subplots(nv, 1, figsize=(8, 2.4 * nv), sharex=True, squeeze=False)
+    fig, axes = plt.subplots(nv, 1, figsize=(9.5, 2.4 * nv), sharex=True, squeeze=False)
     for k in range(nv):
         ax = axes[k, 0]
         ax.plot(t, signals[f"v{k + 1}"], "k", lw=2.2, label=f"leader $v_{k + 1}$")
@@ -82,7 +82,7 @@ def render_all(run_dir: Path, report: dict[str, Any]) -> list[Path]:
             ax.plot(t, signals[f"vhat{k + 1}_{a}"], lw=1, label=rf"$\hat v_{{{k + 1}}}$ {a}")
         ax.set_ylabel(f"$v_{k + 1}$")
         ax.grid(alpha=0.3)
-        ax.legend(loc="upper right", fontsize=7, ncol=3)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7)
     axes[0, 0].set_title(f"{name}: leader state and distributed-observer estimates (cf. paper Fig. 3a)")
     axes[-1, 0].set_xlabel("time t (s)")
     save(fig, "observer")
@@ -94,7 +94,8 @@ def render_all(run_dir: Path, report: dict[str, Any]) -> list[Path]:
         (("observer", "self"), "events", "transmission instants per channel, PETM-A (cf. paper Fig. 3b)"),
         (("sensor",), "sensor_events", "sensor transmission instants, PETM-B (cf. paper Fig. 6b)"),
     ):
-        keys = sorted(k for k in by_channel if k[0] in kinds)
+        keys = sorted((k for k in by_channel if k[0] in kinds), key=lambda k: (kinds.index(k[0]), k[1], k[2]))
+        keys.reverse()  # first kind at the top
         if not keys:
             continue
         fig, ax = plt.subplots(figsize=(8, 0.45 * len(keys) + 1.5))
@@ -104,24 +105,27 @@ def render_all(run_dir: Path, report: dict[str, Any]) -> list[Path]:
         labels = [f"{k}: {s}→{r}" if k != "sensor" else f"sensor {s}" for k, s, r in keys]
         ax.set_yticks(range(len(keys)), labels, fontsize=8)
         ax.set_xlabel("time t (s)")
-        ax.set_xlim(0, report.get("stop_time", t[-1] if t.size else 1))
+        stop = report.get("stop_time", t[-1] if t.size else 1.0)
+        ax.set_xlim(-0.01 * stop, stop)  # so that the transmissions at t = 0 show
         ax.set_title(f"{name}: {title}", fontsize=9)
         ax.grid(axis="x", alpha=0.3)
         save(fig, stem)
 
     if agents:
-        fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+        fig, (ax1, ax2, ax3) = plt.subplots(3, 1, figsize=(9.5, 7.5), sharex=True)
         ax1.plot(t, signals["y0"], "k", lw=2.2, label="leader $y_0$")
         for a in agents:
             ax1.plot(t, signals[f"y_{a}"], lw=1, label=f"$y$ {a}")
             ax2.plot(t, signals[f"e_{a}"], lw=1, label=f"$e$ {a}")
-        ax1.set_ylabel("output")
+            ax3.semilogy(t, np.maximum(np.abs(signals[f"e_{a}"]), 1e-12), lw=1, label=f"|e| {a}")
+        ax1.set_ylabel("output $y_i$")
         ax1.set_title(f"{name}: outputs and regulation errors (cf. paper Figs. 4, 5, 7)")
         ax2.set_ylabel("$e_i = y_i - y_0$")
-        ax2.set_xlabel("time t (s)")
-        for ax in (ax1, ax2):
+        ax3.set_ylabel("$|e_i|$ (log scale)")
+        ax3.set_xlabel("time t (s)")
+        for ax in (ax1, ax2, ax3):
             ax.grid(alpha=0.3)
-            ax.legend(loc="upper right", fontsize=7, ncol=3)
+            ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7)
         save(fig, "outputs")
 
     _transmission_bars(report, name, save, plt)

@@ -145,6 +145,8 @@ class _Builder:
                     )
                     continue
                 out[key] = self.build(value_node, (*loc, key))
+                # a field's line is where its key is written (a block map's value starts below)
+                self.lines[(*loc, key)] = key_node.start_mark.line + 1
             return out
         if isinstance(node, yaml.SequenceNode):
             return [self.build(item, (*loc, k)) for k, item in enumerate(node.value)]
@@ -462,7 +464,13 @@ def load_scenario(path: str | Path, overrides: Mapping[str, Any] | None = None) 
     data, lines = parse_yaml(text, file)
     if not isinstance(data, dict):
         raise ScenarioError(
-            [Problem("the top level must be a map of sections (name, time, leader, ...)", file=file, line=1)]
+            [
+                Problem(
+                    "the top level must be a map of sections (name, time, leader, ...)",
+                    file=file,
+                    line=lines.get((), 1),
+                )
+            ]
         )
     for key, value in (overrides or {}).items():
         apply_override(data, key, value)
