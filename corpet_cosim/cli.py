@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import signal
 import sys
 import time
 import warnings
@@ -27,6 +28,7 @@ EXAMPLES = """examples:
   corpet fmu build
   corpet fmu info fmus/FirstOrderNonlinear.fmu
   corpet report runs/matched
+  corpet sweep scenarios/paper_observer.yaml --set observer.trigger.delta_v=0.05,0.1 --out runs/sweep
 """
 
 
@@ -77,6 +79,25 @@ def build_parser() -> argparse.ArgumentParser:
     info.add_argument("fmu", type=Path)
     info.add_argument("--json", action="store_true", help="print JSON")
 
+    sweep = sub.add_parser(
+        "sweep",
+        help="run a scenario over a parameter grid on dask.distributed",
+        epilog=(
+            "example:\n  corpet sweep scenarios/paper_observer.yaml \\\n"
+            "      --set observer.trigger.delta_v=0.05,0.1,0.2 --set observer.kappa2=2,3 \\\n"
+            "      --out runs/sweep --workers 2\n"
+            "A `sweep: {grid: {KEY: [V1, V2]}}` section in the scenario adds keys for larger grids."
+        ),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    sweep.add_argument("scenario", type=Path)
+    sweep.add_argument("--set", action="append", default=[], metavar="KEY=V1,V2,...", help="a swept key")
+    sweep.add_argument("--out", type=Path, required=True, help="sweep folder (resumable)")
+    sweep.add_argument("--workers", type=int, help="local dask workers (default: one per core)")
+    sweep.add_argument("--scheduler", help="address of an existing dask scheduler")
+    sweep.add_argument("--figures", action="store_true", help="render figures of every point")
+    sweep.add_argument("--quiet", action="store_true")
+
     report = sub.add_parser("report", help="re-render report.md and figures of a run folder")
     report.add_argument("run_dir", type=Path)
     return p
@@ -123,8 +144,18 @@ def _summary(report: dict[str, Any], out: Path) -> str:
                 f"  {kind:8s} transmissions: {e['count']} of {e['periodic_count']} periodic "
                 f"({100 * e['ratio']:.1f} %, {100 * (1 - e['ratio']):.1f} % saved)"
             )
-    worst = report["regulation"]["worst_tail_max_abs_error"]
-    lines.append(f"  worst tail |e_i| (t ≥ stop/2): {worst:.3g}")
+    reg = report["regulation"]
+    lines.append(f"  worst tail |e_i| (t ≥ stop/2): {reg['worst_tail_max_abs_error']:.3g}")
+    if reg["not_converged"]:
+        lines.append(
+            f"  NOT regulated (tail |e_i| > {reg['tolerance']:g}): {', '.join(reg['not_converged'])}"
+        )
+    obs = report["observer_error"]
+    if obs["not_converged"]:
+        lines.append(
+            f"  observer NOT converged (tail ‖v̂_i − v‖ > {obs['tolerance']:g}): "
+            + ", ".join(obs["not_converged"])
+        )
     for w in report.get("preflight", {}).get("warnings", []):
         lines.append(f"  warning: {w}")
     lines.append(f"  report: {out / 'report.md'}")
@@ -134,6 +165,7 @@ def _summary(report: dict[str, Any], out: Path) -> str:
 def _cmd_run(args: argparse.Namespace) -> int:
     from corpet_cosim.runner import run_scenario
 
+    _terminate_as_interrupt()
     progress = Progress(not args.quiet)
     outcome = run_scenario(
         args.scenario, args.out, stop=args.stop, progress=progress, figures=not args.no_figures
@@ -149,6 +181,25 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"corpet: results up to the failure are in {outcome.out_dir}", file=sys.stderr)
         return EXIT_FAILED
     return EXIT_OK
+
+
+def _terminate_as_interrupt() -> None:
+    """SIGINT and SIGTERM stop a run at the next control instant: the data is flushed,
+    the report written with "complete": false, and the exit code is 130. A second
+    signal interrupts at once."""
+    from corpet_cosim.kernel.engine import clear_interrupt, request_interrupt
+
+    clear_interrupt()
+    seen: list[int] = []
+
+    def handler(signum: int, frame: Any) -> None:
+        if seen:
+            raise KeyboardInterrupt
+        seen.append(signum)
+        request_interrupt()
+
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
@@ -203,6 +254,38 @@ def _cmd_fmu(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from corpet_cosim.sweep.grid import parse_sets, scenario_grid
+    from corpet_cosim.sweep.run import sweep
+
+    grid = scenario_grid(args.scenario)
+    grid.update(parse_sets(args.set))
+    if not grid:
+        raise ScenarioError(
+            "nothing to sweep: give --set KEY=V1,V2,... or a sweep.grid section in the scenario"
+        )
+    if args.workers is not None and args.workers < 1:
+        raise ScenarioError(f"--workers must be at least 1, got {args.workers}")
+    result = sweep(
+        args.scenario,
+        grid,
+        args.out,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        figures=args.figures,
+        quiet=args.quiet,
+    )
+    if not args.quiet:
+        print(
+            f"{result['points']} points: {result['ran']} ran, "
+            f"{result['skipped']} already finished (skipped), {result['failed']} failed; table: {result['table']}"
+        )
+    if result["interrupted"]:
+        print(f"corpet: sweep interrupted; finished points are kept in {args.out}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return EXIT_OK
+
+
 def _cmd_report(args: argparse.Namespace) -> int:
     from corpet_cosim.runner import rerender
 
@@ -216,7 +299,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="corpet: %(message)s")
     warnings.simplefilter("default")
-    handlers = {"run": _cmd_run, "check": _cmd_check, "fmu": _cmd_fmu, "report": _cmd_report}
+    handlers = {
+        "run": _cmd_run,
+        "check": _cmd_check,
+        "fmu": _cmd_fmu,
+        "report": _cmd_report,
+        "sweep": _cmd_sweep,
+    }
     try:
         return handlers[args.command](args)
     except ScenarioError as exc:

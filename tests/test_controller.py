@@ -6,12 +6,12 @@ import math
 
 import numpy as np
 import pytest
-from helpers import simulate, tails
 from scipy.linalg import expm
 
 from corpet_cosim.agents.controller import PredictorController
 from corpet_cosim.agents.kernels import expm_apply
 from corpet_cosim.agents.model import ControllerModel
+from helpers import simulate, tails
 
 
 def _prediction_error(dt: float, D: float = 0.15, a: float = 1.3) -> float:

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from helpers import simulate, tails
 
 from corpet_cosim.agents.filter import EventTriggeredFilter
 from corpet_cosim.agents.model import ControllerModel
 from corpet_cosim.network.trigger import SensorTrigger
+from helpers import simulate, tails
 
 
 def _sensor(sim):

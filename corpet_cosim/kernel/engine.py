@@ -58,6 +58,21 @@ Array = NDArray[np.float64]
 Sink = Callable[[list[str]], None]
 
 
+class _InterruptFlag:
+    """Set from a signal handler; checked by the running simulation at every control
+    instant, so that a run stops between events, never inside compiled or FMU code."""
+
+    requested = False
+
+
+def request_interrupt() -> None:
+    _InterruptFlag.requested = True
+
+
+def clear_interrupt() -> None:
+    _InterruptFlag.requested = False
+
+
 class PhasedTimeout(Event):
     """A timeout that fires in a given phase (SimPy priority) of its instant."""
 
@@ -410,6 +425,8 @@ class Simulation:
         band = 0.02
         for tick in range(0, self.stop_ticks, period):
             yield self._at(tick, Phase.CONTROL)
+            if _InterruptFlag.requested:
+                raise KeyboardInterrupt
             t = self.tb.seconds(tick)
             obs.advance_to(t)
             x = self._read_plant(f, t)

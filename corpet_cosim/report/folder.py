@@ -90,6 +90,13 @@ def render_markdown(report: dict[str, Any], warnings: list[str]) -> str:
     )
     lines.append("|---|---|---|---|---|---|")
     obs = report["observer_error"]["agents"]
+    not_regulated = report["regulation"].get("not_converged", [])
+    if not_regulated:
+        lines.insert(
+            len(lines) - 2,
+            f"**Not regulated** (tail |e_i| > {report['regulation']['tolerance']:g}): "
+            f"{', '.join(not_regulated)}\n",
+        )
     for name, r in report["regulation"]["agents"].items():
         lines.append(
             f"| {name} | {_fmt(r['max_abs_error'])} | {_fmt(r['tail_max_abs_error'])} | {_fmt(r['iae'])} | "

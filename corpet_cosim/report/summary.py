@@ -18,6 +18,10 @@ import numpy as np
 from corpet_cosim.network.channel import ChannelStats
 
 SCHEMA_VERSION = 1
+#: A follower counts as regulated when its tail max |e_i| is at most this.
+REGULATION_TOLERANCE = 0.05
+#: A follower's observer counts as converged when its tail max ‖v̂_i − v‖ is at most this.
+OBSERVER_TOLERANCE = 0.01
 
 
 def _finite(x: float) -> float | None:
@@ -76,8 +80,13 @@ def build_report(sim: Any, *, complete: bool, wall_time_s: float, error: str | N
             "settling_time": settling,
             "delay": f.delay_ticks * sim.tb.tick,
             "delay_estimate": f.controller.D_hat,
+            "converged": bool(m.samples) and m.tail_max_abs_error <= REGULATION_TOLERANCE,
         }
-        observer_error[name] = {"tail_max_norm": m.observer_tail_v, "tail_max_norm_S": m.observer_tail_S}
+        observer_error[name] = {
+            "tail_max_norm": m.observer_tail_v,
+            "tail_max_norm_S": m.observer_tail_S,
+            "converged": m.observer_tail_v <= OBSERVER_TOLERANCE,
+        }
     worst = max((r["tail_max_abs_error"] or 0.0 for r in regulation.values()), default=0.0)
     report: dict[str, Any] = {
         "schema_version": SCHEMA_VERSION,
@@ -91,8 +100,17 @@ def build_report(sim: Any, *, complete: bool, wall_time_s: float, error: str | N
             "self": kind_entry(sim.self_stats.values(), stop),
             "sensor": kind_entry(sim.sensor_stats.values(), stop),
         },
-        "regulation": {"agents": regulation, "worst_tail_max_abs_error": worst},
-        "observer_error": {"agents": observer_error},
+        "regulation": {
+            "agents": regulation,
+            "worst_tail_max_abs_error": worst,
+            "tolerance": REGULATION_TOLERANCE,
+            "not_converged": [n for n, r in regulation.items() if not r["converged"]],
+        },
+        "observer_error": {
+            "agents": observer_error,
+            "tolerance": OBSERVER_TOLERANCE,
+            "not_converged": [n for n, r in observer_error.items() if not r["converged"]],
+        },
     }
     if error is not None:
         report["error"] = error

@@ -161,6 +161,12 @@ class ControllerConfig(Strict):
     predictor: bool = Field(True, description="false: the same law without prediction (D̂ = 0)")
 
 
+class SweepConfig(Strict):
+    """A parameter grid for ``corpet sweep`` (dotted scenario keys → values)."""
+
+    grid: dict[str, list[bool | int | float | str]] = Field(default_factory=dict)
+
+
 class Scenario(Strict):
     name: str = "scenario"
     description: str = ""
@@ -171,6 +177,7 @@ class Scenario(Strict):
     followers: FollowersConfig
     sensor: SensorConfig = SensorConfig()
     controller: ControllerConfig = ControllerConfig()
+    sweep: SweepConfig | None = None
 
     @field_validator("name")
     @classmethod

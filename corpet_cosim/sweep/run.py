@@ -1,0 +1,315 @@
+"""``corpet sweep``: a scenario over a parameter grid, on dask.distributed.
+
+Each point runs in its own run folder under ``OUT/points/``; the table of all points
+(``sweep.csv``, and ``sweep.parquet`` when pyarrow is installed) is rewritten atomically
+after every finished point, so it is consistent whenever the sweep stops. A point whose
+run folder holds a complete report is not run again; a point that fails is recorded
+with its error and the others go on.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from corpet_cosim.errors import CorpetError
+from corpet_cosim.report.folder import REPORT_JSON, atomic_write
+from corpet_cosim.sweep.grid import Point, expand, validate
+
+TABLE = "sweep.csv"
+COLUMNS_FIXED = [
+    "point",
+    "status",
+    "observer_count",
+    "observer_ratio",
+    "self_count",
+    "sensor_count",
+    "sensor_ratio",
+    "worst_tail_max_abs_error",
+    "worst_iae",
+    "worst_observer_tail",
+    "wall_time_s",
+    "folder",
+    "error",
+]
+
+
+def run_point(scenario: str, overrides: dict[str, Any], out_dir: str, figures: bool) -> dict[str, Any]:
+    """Run one point (in a dask worker); never raises for a failing simulation."""
+    from corpet_cosim.runner import run_scenario
+
+    t0 = time.perf_counter()
+    try:
+        outcome = run_scenario(scenario, out_dir, overrides=overrides, figures=figures)
+    except CorpetError as exc:
+        return {"status": "failed", "error": str(exc), "wall_time_s": time.perf_counter() - t0}
+    row = summarise(outcome.report)
+    if outcome.error is not None:
+        row["status"] = "failed"
+        row["error"] = str(outcome.error)
+    return row
+
+
+def summarise(report: dict[str, Any]) -> dict[str, Any]:
+    """The table columns of one finished run."""
+    tx = report["transmissions"]
+    reg = report["regulation"]["agents"]
+    obs = report["observer_error"]["agents"]
+    iaes = [r["iae"] for r in reg.values() if r["iae"] is not None]
+    return {
+        "status": "ok" if report.get("complete") else "failed",
+        "observer_count": tx["observer"]["count"],
+        "observer_ratio": tx["observer"]["ratio"],
+        "self_count": tx["self"]["count"],
+        "sensor_count": tx["sensor"]["count"],
+        "sensor_ratio": tx["sensor"]["ratio"],
+        "worst_tail_max_abs_error": report["regulation"]["worst_tail_max_abs_error"],
+        "worst_iae": max(iaes) if iaes else None,
+        "worst_observer_tail": max((o["tail_max_norm"] for o in obs.values()), default=None),
+        "wall_time_s": report.get("wall_time_s"),
+        "error": report.get("error", ""),
+    }
+
+
+def finished_row(folder: Path) -> dict[str, Any] | None:
+    """The row of a point whose run folder is complete, else None (it must run)."""
+    path = folder / REPORT_JSON
+    if not path.is_file():
+        return None
+    try:
+        report = json.loads(path.read_text())
+    except (json.JSONDecodeError, OSError):
+        return None
+    return summarise(report) if report.get("complete") else None
+
+
+def write_table(
+    out: Path, keys: Sequence[str], points: Sequence[Point], rows: dict[int, dict[str, Any]]
+) -> None:
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow([*keys, *COLUMNS_FIXED])
+    for p in points:
+        row = rows.get(p.index, {"status": "pending"})
+        values = [p.overrides[k] for k in keys]
+        fixed = {**row, "point": p.index, "folder": f"points/{p.folder}"}
+        writer.writerow([*values, *("" if fixed.get(c) is None else fixed.get(c, "") for c in COLUMNS_FIXED)])
+    atomic_write(out / TABLE, buf.getvalue())
+    try:  # a columnar copy only when pyarrow is already installed
+        import pyarrow as pa  # type: ignore[import-not-found]
+        import pyarrow.csv as pacsv  # type: ignore[import-not-found]
+        import pyarrow.parquet as pq  # type: ignore[import-not-found]
+    except ImportError:
+        return
+    table = pacsv.read_csv(pa.py_buffer(buf.getvalue().encode()))
+    tmp = out / ".sweep.parquet.part"
+    pq.write_table(table, tmp)
+    os.replace(tmp, out / "sweep.parquet")
+
+
+def pareto_front(points: Sequence[tuple[float, float]]) -> list[int]:
+    """Indices of the points no other point beats in both coordinates (lower is better)."""
+    front = []
+    for i, (a, b) in enumerate(points):
+        dominated = any((c <= a and d <= b) and (c < a or d < b) for j, (c, d) in enumerate(points) if j != i)
+        if not dominated:
+            front.append(i)
+    return front
+
+
+def trade_off(
+    out: Path, keys: Sequence[str], points: Sequence[Point], rows: dict[int, dict[str, Any]]
+) -> None:
+    """sweep.md and the transmissions-vs-error figure with the Pareto front."""
+    ok = [
+        (p, rows[p.index])
+        for p in points
+        if p.index in rows and rows[p.index]["status"] == "ok" and rows[p.index]["worst_tail_max_abs_error"]
+    ]
+    lines = [
+        f"# Sweep over {', '.join(keys)}",
+        "",
+        f"{len(points)} points; {len(ok)} ok; "
+        f"{sum(1 for r in rows.values() if r['status'] == 'failed')} failed.",
+        "",
+    ]
+    coords = [(float(r["observer_count"]), float(r["worst_tail_max_abs_error"])) for _, r in ok]
+    front = set(pareto_front(coords))
+    lines += [
+        "| point | " + " | ".join(keys) + " | observer tx | worst tail |e| | Pareto |",
+        "|---" * (len(keys) + 4) + "|",
+    ]
+    for k, (p, r) in enumerate(ok):
+        vals = " | ".join(str(p.overrides[key]) for key in keys)
+        lines.append(
+            f"| {p.index} | {vals} | {r['observer_count']} | {r['worst_tail_max_abs_error']:.3g} | "
+            f"{'yes' if k in front else ''} |"
+        )
+    failed = [(p, rows[p.index]) for p in points if p.index in rows and rows[p.index]["status"] == "failed"]
+    if failed:
+        lines += ["", "## Failed points", ""]
+        lines += [f"- {p.index} ({p.label}): {r.get('error', '')}" for p, r in failed]
+    atomic_write(out / "sweep.md", "\n".join(lines) + "\n")
+    if not ok:
+        return
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7.5, 4.8))
+    xs = [c[0] for c in coords]
+    ys = [c[1] for c in coords]
+    ax.scatter(xs, ys, color="#888888", label="sweep points", zorder=2)
+    order = sorted(front, key=lambda i: xs[i])
+    ax.plot(
+        [xs[i] for i in order], [ys[i] for i in order], "o-", color="#d62728", label="Pareto front", zorder=3
+    )
+    for i, (p, _) in enumerate(ok):
+        ax.annotate(str(p.index), (xs[i], ys[i]), textcoords="offset points", xytext=(4, 4), fontsize=7)
+    ax.set_xlabel("observer-network transmissions")
+    ax.set_ylabel("worst tail max |e_i| (t ≥ stop/2)")
+    if min(ys) > 0 and max(ys) / min(ys) > 20:
+        ax.set_yscale("log")
+    ax.set_title(f"trade-off over {', '.join(keys)}", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "tradeoff.png", dpi=110)
+    plt.close(fig)
+
+
+class Bar:
+    """A progress bar over points, on stderr when it is a terminal."""
+
+    def __init__(self, total: int, enabled: bool) -> None:
+        self.total = total
+        self.enabled = enabled and sys.stderr.isatty()
+
+    def update(self, done: int, failed: int) -> None:
+        if not self.enabled:
+            return
+        width = 30
+        filled = math.floor(width * done / max(self.total, 1))
+        sys.stderr.write(
+            f"\r  [{'#' * filled}{'.' * (width - filled)}] {done}/{self.total} points, {failed} failed "
+        )
+        sys.stderr.flush()
+        if done == self.total:
+            sys.stderr.write("\n")
+
+
+def sweep(
+    scenario: Path,
+    grid: dict[str, list[Any]],
+    out: Path,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    figures: bool = False,
+    quiet: bool = False,
+    on_point: Callable[[Point, dict[str, Any]], None] | None = None,
+) -> dict[str, Any]:
+    """Run the grid; return a summary. Raises ScenarioError before anything runs if a point is invalid."""
+    points = expand(grid)
+    validate(scenario, points)
+    keys = list(grid)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "points").mkdir(exist_ok=True)
+    rows: dict[int, dict[str, Any]] = {}
+    todo: list[Point] = []
+    for p in points:
+        row = finished_row(out / "points" / p.folder)
+        if row is not None:
+            rows[p.index] = row
+        else:
+            todo.append(p)
+    skipped = len(points) - len(todo)
+    write_table(out, keys, points, rows)
+    bar = Bar(len(points), not quiet)
+    bar.update(len(rows), 0)
+    interrupted = False
+    if todo:
+        interrupted = _run_on_dask(
+            scenario, todo, out, rows, keys, points, workers, scheduler, figures, bar, on_point
+        )
+    write_table(out, keys, points, rows)
+    trade_off(out, keys, points, rows)
+    failed = sum(1 for r in rows.values() if r["status"] == "failed")
+    return {
+        "points": len(points),
+        "skipped": skipped,
+        "ran": len(rows) - skipped,
+        "failed": failed,
+        "interrupted": interrupted,
+        "table": out / TABLE,
+    }
+
+
+def _run_on_dask(
+    scenario: Path,
+    todo: list[Point],
+    out: Path,
+    rows: dict[int, dict[str, Any]],
+    keys: list[str],
+    points: list[Point],
+    workers: int | None,
+    scheduler: str | None,
+    figures: bool,
+    bar: Bar,
+    on_point: Callable[[Point, dict[str, Any]], None] | None,
+) -> bool:
+    from distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    if scheduler:
+        client = Client(scheduler)
+    else:
+        n = workers or os.cpu_count() or 1
+        cluster = LocalCluster(
+            n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=50
+        )
+        client = Client(cluster)
+    interrupted = False
+    try:
+        futures = {
+            client.submit(
+                run_point,
+                str(scenario),
+                p.overrides,
+                str(out / "points" / p.folder),
+                figures,
+                key=f"corpet-point-{p.folder}",
+                pure=False,
+            ): p
+            for p in todo
+        }
+        try:
+            for fut in as_completed(futures):
+                p = futures[fut]
+                try:
+                    row = fut.result()
+                except Exception as exc:  # a worker died: record it, go on
+                    row = {"status": "failed", "error": f"worker error: {exc}"}
+                rows[p.index] = row
+                write_table(out, keys, points, rows)
+                bar.update(len(rows), sum(1 for r in rows.values() if r["status"] == "failed"))
+                if on_point is not None:
+                    on_point(p, row)
+        except KeyboardInterrupt:
+            interrupted = True
+            for fut in futures:
+                fut.cancel()
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    return interrupted
