@@ -278,7 +278,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(
             f"{result['points']} points: {result['ran']} ran, "
-            f"{result['skipped']} already finished (skipped), {result['failed']} failed; table: {result['table']}"
+            f"{result['skipped']} already finished (skipped), {result['failed']} failed; "
+            f"table: {result['table']}"
         )
     if result["interrupted"]:
         print(f"corpet: sweep interrupted; finished points are kept in {args.out}", file=sys.stderr)

@@ -423,6 +423,7 @@ class Simulation:
         ctrl = f.controller
         filt = f.filter
         band = 0.02
+        limit = self.sc.followers.agents[name].divergence_limit
         for tick in range(0, self.stop_ticks, period):
             yield self._at(tick, Phase.CONTROL)
             if _InterruptFlag.requested:
@@ -430,6 +431,13 @@ class Simulation:
             t = self.tb.seconds(tick)
             obs.advance_to(t)
             x = self._read_plant(f, t)
+            if abs(x[0]) > limit:
+                raise SimulationError(
+                    f"the output diverged: |y| = {abs(x[0]):.3g} exceeds divergence_limit = {limit:g}",
+                    agent=name,
+                    fmu=f.plant.archive.name,
+                    time=t,
+                )
             if filt is not None:
                 # PETM-B: the controller sees the filter's X̂_i instead of X_i − F v̂_i
                 if tick > 0:

@@ -128,6 +128,7 @@ class FollowerConfig(Strict):
     gain: Finite | list[Finite] = Field(-5.0, description="K_i (a row vector for high-order plants)")
     disturbance: str | None = Field(None, description="d_i(t), an expression of t, unknown to the controller")
     gain_check_range: Positive = Field(5.0, description="|x| range over which sup|f'| is estimated")
+    divergence_limit: Positive = Field(1e6, description="|y_i| above this stops the run as diverged")
 
     @property
     def D_hat(self) -> float:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import logging
 import math
 import os
 import sys
@@ -241,6 +242,11 @@ def sweep(
         interrupted = _run_on_dask(
             scenario, todo, out, rows, keys, points, workers, scheduler, figures, bar, on_point
         )
+        for p in todo:  # points that finished while the sweep was being stopped
+            if p.index not in rows:
+                row = finished_row(out / "points" / p.folder)
+                if row is not None:
+                    rows[p.index] = row
     write_table(out, keys, points, rows)
     trade_off(out, keys, points, rows)
     failed = sum(1 for r in rows.values() if r["status"] == "failed")
@@ -274,8 +280,14 @@ def _run_on_dask(
         client = Client(scheduler)
     else:
         n = workers or os.cpu_count() or 1
+        for name in ("distributed", "bokeh", "tornado"):
+            logging.getLogger(name).setLevel(logging.ERROR)
         cluster = LocalCluster(
-            n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=50
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=":0",
+            silence_logs=logging.ERROR,
         )
         client = Client(cluster)
     interrupted = False
