@@ -296,6 +296,12 @@ class Plant:
         """The outputs at the plant's current time."""
         return tuple(self._out_val)
 
+    def read_into(self, out: Any) -> None:
+        """Copy the current outputs into ``out`` (a float array of the right length)."""
+        vals = self._out_val
+        for k in range(self._n_out):
+            out[k] = vals[k]
+
     def output(self, index: int = 0) -> float:
         return float(self._out_val[index])
 

@@ -56,6 +56,8 @@ from corpet_cosim.scenario.loader import LEADER, LoadedScenario
 
 Array = NDArray[np.float64]
 Sink = Callable[[list[str]], None]
+#: |e_i| band for the settling time in the report.
+_SETTLE_BAND = 0.02
 
 
 class _InterruptFlag:
@@ -232,8 +234,7 @@ class Simulation:
         if sc.sensor.enabled:
             for name in sc.agent_names:
                 env.process(self._sensor_process(name))
-        for name in sc.agent_names:
-            env.process(self._control_process(name))
+        env.process(self._control_process(sc.agent_names))
         env.process(self._record_process())
 
     def _self_period(self, name: str) -> tuple[float, float]:
@@ -327,9 +328,9 @@ class Simulation:
         return PhasedTimeout(self.env, tick - int(self.env.now), phase)
 
     def _read_plant(self, f: Follower, t: float) -> Array:
+        """Advance the plant to t and return its outputs (in a buffer reused per follower)."""
         f.plant.step_to(t)
-        out = f.plant.outputs
-        f.x = np.array(out, dtype=float)
+        f.plant.read_into(f.x)
         return f.x
 
     # ----------------------------------------------------------- processes
@@ -415,45 +416,52 @@ class Simulation:
     def _index(self, name: str) -> int:
         return self.sc.agent_names.index(name)
 
-    def _control_process(self, name: str) -> Generator[Event, Any, None]:
-        f = self.followers[name]
-        dt = self.sc.time.control_period
-        period = self.tb.ticks(dt)
-        obs = f.observer
-        ctrl = f.controller
-        filt = f.filter
-        band = 0.02
-        limit = self.sc.followers.agents[name].divergence_limit
+    def _control_process(self, names: list[str]) -> Generator[Event, Any, None]:
+        """The controllers' common clock: every ``control_period``, each follower in
+        scenario order reads its plant, updates its observer and computes U_i(t). One
+        process for all of them (they sample at the same instants) saves N − 1 events
+        per instant; the order within the CONTROL phase is the same as with one each."""
+        followers = [self.followers[n] for n in names]
+        limits = [self.sc.followers.agents[n].divergence_limit for n in names]
+        period = self.tb.ticks(self.sc.time.control_period)
         for tick in range(0, self.stop_ticks, period):
             yield self._at(tick, Phase.CONTROL)
             if _InterruptFlag.requested:
                 raise KeyboardInterrupt
             t = self.tb.seconds(tick)
-            obs.advance_to(t)
-            x = self._read_plant(f, t)
-            if abs(x[0]) > limit:
-                raise SimulationError(
-                    f"the output diverged: |y| = {abs(x[0]):.3g} exceeds divergence_limit = {limit:g}",
-                    agent=name,
-                    fmu=f.plant.archive.name,
-                    time=t,
-                )
-            if filt is not None:
-                # PETM-B: the controller sees the filter's X̂_i instead of X_i − F v̂_i
-                if tick > 0:
-                    filt.step(dt, obs.v_hat, obs.S_hat, ctrl.delayed_input())
-                x_est = np.array([filt.x_hat + float(self.F @ obs.v_hat)])
-            else:
-                x_est = x
-            U = ctrl.update(x_est, obs.S_hat, obs.v_hat)
-            if not math.isfinite(U):
-                raise SimulationError("the control input is not finite", agent=name, time=t)
-            self._schedule_release(f, tick, U, period)
-            if f.disturbance is not None:
-                f.plant.set_input(1, f.disturbance(t))
             y0 = float(self.F @ self.leader_state(tick))
-            f.metrics.add(t, float(x[0]) - y0, dt, band)
+            for f, limit in zip(followers, limits, strict=True):
+                self._control_step(f, tick, t, y0, period, limit)
             self.time = t
+
+    def _control_step(self, f: Follower, tick: int, t: float, y0: float, period: int, limit: float) -> None:
+        obs = f.observer
+        ctrl = f.controller
+        filt = f.filter
+        obs.advance_to(t)
+        x = self._read_plant(f, t)
+        y = x[0]
+        if abs(y) > limit:
+            raise SimulationError(
+                f"the output diverged: |y| = {abs(y):.3g} exceeds divergence_limit = {limit:g}",
+                agent=f.name,
+                fmu=f.plant.archive.name,
+                time=t,
+            )
+        if filt is not None:
+            # PETM-B: the controller sees the filter's X̂_i instead of X_i − F v̂_i
+            if tick > 0:
+                filt.step(self.sc.time.control_period, obs.v_hat, obs.S_hat, ctrl.delayed_input())
+            x_est = np.array([filt.x_hat + float(self.F @ obs.v_hat)])
+        else:
+            x_est = x
+        U = ctrl.update(x_est, obs.S_hat, obs.v_hat)
+        if not math.isfinite(U):
+            raise SimulationError("the control input is not finite", agent=f.name, time=t)
+        self._schedule_release(f, tick, U, period)
+        if f.disturbance is not None:
+            f.plant.set_input(1, f.disturbance(t))
+        f.metrics.add(t, float(y) - y0, self.sc.time.control_period, _SETTLE_BAND)
 
     def _schedule_release(self, f: Follower, tick: int, U: float, period: int) -> None:
         """Queue U for release D_i later. When D_i is a multiple of the control period the
