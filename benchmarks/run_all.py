@@ -174,10 +174,10 @@ def scaling_benchmark(sizes: list[int], stop: float) -> list[dict[str, float]]:
     return rows
 
 
-def predictor_benchmark() -> dict[int, float]:
+def predictor_benchmark(scheme: str) -> dict[int, float]:
     from corpet_cosim.agents.model import ControllerModel
 
-    model = ControllerModel(["x + 0.1*sin(x)"], 1)
+    model = ControllerModel(["x + 0.1*sin(x)"], 1, scheme)
     x = np.array([0.3])
     out = {}
     for count in (150, 1500):
@@ -201,8 +201,12 @@ def main() -> None:
         return
     build_all(ROOT)
     print("corpet_cosim benchmarks (DESIGN.md §6)")
-    pred = predictor_benchmark()
-    print(f"predictor update: {pred[150]:.1f} µs at 150 samples (target ≤ 10), {pred[1500]:.1f} µs at 1500")
+    for scheme in ("rk2", "rk4"):
+        pred = predictor_benchmark(scheme)
+        print(
+            f"predictor update ({scheme}{', the default' if scheme == 'rk2' else ''}): "
+            f"{pred[150]:.1f} µs at 150 samples (target ≤ 10), {pred[1500]:.1f} µs at 1500"
+        )
     paper = paper_benchmark()
     print(
         f"paper scenario 4 × 20 s: simulation {paper['simulation_s']:.2f} s (target ≤ 3), "

@@ -95,7 +95,7 @@ def preflight(loaded: LoadedScenario, *, fmus: bool = True) -> Preflight:
             )
     for name, cfg in sc.followers.agents.items():
         n = len(cfg.plant.outputs)
-        model = ControllerModel(cfg.models, n)
+        model = ControllerModel(cfg.models, n, sc.controller.scheme)
         if n == 1:
             ell = model.derivative_bound(cfg.gain_check_range)
             margin = cfg.gains[0] + ell

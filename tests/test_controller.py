@@ -14,9 +14,9 @@ from corpet_cosim.agents.model import ControllerModel
 from helpers import simulate, tails
 
 
-def _prediction_error(dt: float, D: float = 0.15, a: float = 1.3) -> float:
+def _prediction_error(dt: float, D: float = 0.15, a: float = 1.3, scheme: str = "rk4") -> float:
     """Predictor vs the exact D-ahead state of x' = a x + U for the stored ZOH history."""
-    model = ControllerModel([f"{a}*x"], 1)
+    model = ControllerModel([f"{a}*x"], 1, scheme)
     ctrl = PredictorController(model, np.array([-5.0]), D, dt, np.array([1.0, 0.0]))
     steps = round(D / dt)
     history = [math.sin(3.0 * k * dt) + 0.5 for k in range(steps)]
@@ -30,11 +30,25 @@ def _prediction_error(dt: float, D: float = 0.15, a: float = 1.3) -> float:
     return abs(got - x)
 
 
-def test_predictor_converges_at_fourth_order():
-    errors = [_prediction_error(dt) for dt in (0.01, 0.005, 0.0025)]
+@pytest.mark.parametrize(("scheme", "order", "at_1ms"), [("rk4", 4, 1e-10), ("rk2", 2, 1e-6)])
+def test_predictor_converges_at_its_order(scheme, order, at_1ms):
+    errors = [_prediction_error(dt, scheme=scheme) for dt in (0.01, 0.005, 0.0025)]
     orders = [math.log2(errors[k] / errors[k + 1]) for k in range(2)]
-    assert all(3.7 <= p <= 4.3 for p in orders), orders
-    assert _prediction_error(0.001) <= 1e-10
+    assert all(order - 0.3 <= p <= order + 0.3 for p in orders), orders
+    assert _prediction_error(0.001, scheme=scheme) <= at_1ms
+
+
+def test_vector_predictor_matches_scalar():
+    """The vector kernel (n-state models) and the scalar one agree on a scalar model."""
+    for scheme in ("rk2", "rk4"):
+        scalar = ControllerModel(["x + 0.1*sin(x)"], 1, scheme)
+        hist = np.linspace(-1, 1, 151)
+        a = scalar.predict_history(np.array([0.4]), hist, 150, 150, 0.001, 0.001)
+        from corpet_cosim.agents.kernels import compile_rhs
+
+        _, vector_predict, _ = compile_rhs(scalar._rhs_source(("x",)), None, None, scheme)
+        b = vector_predict(np.array([0.4]), hist, 150, 150, 0.001, 0.001)
+        assert a[0] == pytest.approx(b[0], abs=1e-14)
 
 
 def test_prediction_with_partial_first_sample():

@@ -11,8 +11,9 @@ which equals the paper's χ̂ form: with χ̂ = P − X*(·) and f̄(X, v) = f(X
 the two integrals coincide. Typo fix (DESIGN.md §2): eqs. (17)/(21) write
 ``e^{Ŝ D̂ y} Ŝ v̂`` inside f̄; the predicted leader state is ``e^{Ŝ D̂ y} v̂``.
 
-The integral runs with one RK4 step per stored sample (the input is piecewise constant
-there), so for a given history its error is O(control_period^4). ``predictor=False``
+The integral runs with one step per stored sample (the input is piecewise constant
+there): the explicit midpoint rule by default (``controller.scheme: rk2``, error
+O(control_period^2), ~1e-7 at 1 ms) or classical RK4 (``rk4``, O(control_period^4)). ``predictor=False``
 gives the baseline without prediction (D̂ = 0: P(1) = P(0), v_p = v̂).
 """
 

@@ -165,6 +165,13 @@ def _predict(x0, hist, head, count, first, dt):
         idx += 1
         if idx == cap:
             idx = 0
+{step}
+        h = dt
+    return x
+"""
+
+_VECTOR_STEP = {
+    "rk4": """
         _rhs(x, u, k1)
         for i in range(n):
             y[i] = x[i] + 0.5 * h * k1[i]
@@ -176,10 +183,15 @@ def _predict(x0, hist, head, count, first, dt):
             y[i] = x[i] + h * k3[i]
         _rhs(y, u, k4)
         for i in range(n):
-            x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-        h = dt
-    return x
-"""
+            x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])""",
+    "rk2": """
+        _rhs(x, u, k1)
+        for i in range(n):
+            y[i] = x[i] + 0.5 * h * k1[i]
+        _rhs(y, u, k2)
+        for i in range(n):
+            x[i] += h * k2[i]""",
+}
 
 _PREDICT_SCALAR = """
 def _predict(x0, hist, head, count, first, dt):
@@ -194,16 +206,28 @@ def _predict(x0, hist, head, count, first, dt):
         idx += 1
         if idx == cap:
             idx = 0
-        k1 = _rhs1(x, u)
-        k2 = _rhs1(x + 0.5 * h * k1, u)
-        k3 = _rhs1(x + 0.5 * h * k2, u)
-        k4 = _rhs1(x + h * k3, u)
-        x += h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+{step}
         h = dt
     out = np.empty(1)
     out[0] = x
     return out
 """
+
+_SCALAR_STEP = {
+    "rk4": """
+        k1 = _rhs1(x, u)
+        k2 = _rhs1(x + 0.5 * h * k1, u)
+        k3 = _rhs1(x + 0.5 * h * k2, u)
+        k4 = _rhs1(x + h * k3, u)
+        x += h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)""",
+    "rk2": """
+        k1 = _rhs1(x, u)
+        x += h * _rhs1(x + 0.5 * h * k1, u)""",
+}
+
+#: Integration schemes of the predictor: one step per stored sample; rk2 is the explicit
+#: midpoint rule (order 2, two evaluations of f), rk4 the classical Runge-Kutta method.
+SCHEMES = ("rk2", "rk4")
 
 _CONTROL_CHAIN = """
 def _control(x0, hist, head, count, first, dt, S, v, D_hat, F, K):
@@ -228,12 +252,12 @@ _RHS_CACHE: dict[str, Any] = {}
 
 
 def compile_rhs(
-    source: str, scalar_source: str | None = None, fn_source: str | None = None
+    source: str, scalar_source: str | None = None, fn_source: str | None = None, scheme: str = "rk4"
 ) -> tuple[Callable[..., None], Callable[..., np.ndarray], Callable[..., tuple[float, np.ndarray]] | None]:
     """JIT-compile a generated ``_rhs(x, u, out)`` (made by ``agents.model`` from checked
     trees) and the predictor over the stored input history specialised to it.
 
-    The predictor integrates x' = rhs(x, u) with one RK4 step per stored sample: ``hist``
+    The predictor integrates x' = rhs(x, u) with one step of ``scheme`` per stored sample: ``hist``
     is a ring buffer whose newest sample sits at ``head - 1``; the ``count`` newest samples
     are used, oldest first, the oldest for ``first`` seconds and the others for ``dt``
     (the zero-order hold of a digital controller). For a scalar model, ``scalar_source``
@@ -241,7 +265,9 @@ def compile_rhs(
     integrators ``fn_source`` defines ``_fn(x)`` = f_n(x) and a whole control update
     (``agents.controller``) is compiled too. All are cached per source within the process.
     """
-    key = source + (scalar_source or "") + (fn_source or "")
+    if scheme not in SCHEMES:
+        raise ValueError(f"unknown predictor scheme {scheme!r}; use one of {SCHEMES}")
+    key = source + (scalar_source or "") + (fn_source or "") + scheme
     pair = _RHS_CACHE.get(key)
     if pair is None:
         namespace: dict[str, Any] = {
@@ -256,9 +282,11 @@ def compile_rhs(
         if scalar_source is not None:
             exec(compile(scalar_source, "<corpet model>", "exec"), namespace)
             namespace["_rhs1"] = njit(namespace["_rhs1"])
-            exec(compile(_PREDICT_SCALAR, "<corpet predictor>", "exec"), namespace)
+            template = _PREDICT_SCALAR.replace("{step}", _SCALAR_STEP[scheme].strip("\n"))
+            exec(compile(template, "<corpet predictor>", "exec"), namespace)
         else:
-            exec(compile(_PREDICT_VECTOR, "<corpet predictor>", "exec"), namespace)
+            template = _PREDICT_VECTOR.replace("{step}", _VECTOR_STEP[scheme].strip("\n"))
+            exec(compile(template, "<corpet predictor>", "exec"), namespace)
         namespace["_predict"] = njit(namespace["_predict"])
         control = None
         if fn_source is not None:

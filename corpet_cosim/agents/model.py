@@ -35,8 +35,9 @@ _LIE_STEP = 1e-4
 class ControllerModel:
     """f_1..f_n from scenario expressions, with the predictor's JIT right-hand side."""
 
-    def __init__(self, texts: Sequence[str], n: int) -> None:
+    def __init__(self, texts: Sequence[str], n: int, scheme: str = "rk4") -> None:
         self.n = n
+        self.scheme = scheme
         names = expressions.state_names(n)
         parsed = [expressions.parse(t, names) for t in texts]
         if n > 1 and len(parsed) == 1:  # chain of integrators: only f_n given
@@ -53,7 +54,9 @@ class ControllerModel:
             fl = self.f[-1]
             fn = "def _fn(x):\n" + "".join(f"    _a{k} = x[{k}]\n" for k in range(n))
             fn += f"    return {fl.body if fl is not None else '0.0'}\n"
-        self.rhs, self.predict_history, self.control = compile_rhs(self._rhs_source(names), scalar, fn)
+        self.rhs, self.predict_history, self.control = compile_rhs(
+            self._rhs_source(names), scalar, fn, scheme
+        )
 
     def _rhs_source(self, names: Sequence[str]) -> str:
         lines = ["def _rhs(x, u, out):"]

@@ -248,7 +248,7 @@ class Simulation:
     def _make_follower(self, name: str, cfg: Any, neighbours: dict[str, float]) -> Follower:
         sc = self.sc
         n = len(cfg.plant.outputs)
-        model = ControllerModel(cfg.models, n)
+        model = ControllerModel(cfg.models, n, sc.controller.scheme)
         observer = DistributedObserver(
             self.nv, sc.observer.kappa1, sc.observer.kappa2, neighbours, max_step=sc.observer.max_step
         )

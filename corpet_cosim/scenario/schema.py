@@ -160,6 +160,9 @@ class SensorConfig(ChannelImpairments):
 
 class ControllerConfig(Strict):
     predictor: bool = Field(True, description="false: the same law without prediction (D̂ = 0)")
+    scheme: Literal["rk2", "rk4"] = Field(
+        "rk2", description="predictor integration, one step per stored sample: midpoint (rk2) or RK4"
+    )
 
 
 class SweepConfig(Strict):
