@@ -70,12 +70,27 @@ def build_parser() -> argparse.ArgumentParser:
     )
     check.add_argument("scenario", type=Path)
 
-    fmu = sub.add_parser("fmu", help="build or inspect plant FMUs")
+    fmu = sub.add_parser(
+        "fmu",
+        help="build or inspect plant FMUs",
+        epilog="examples:\n  corpet fmu build\n  corpet fmu info fmus/FirstOrderNonlinear.fmu",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     fsub = fmu.add_subparsers(dest="fmu_command", required=True, parser_class=_Parser)
-    build = fsub.add_parser("build", help="build the project's FMUs from fmus/src")
+    build = fsub.add_parser(
+        "build",
+        help="build the project's FMUs from fmus/src",
+        epilog="example:\n  corpet fmu build --force",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     build.add_argument("--force", action="store_true", help="rebuild even when sources are unchanged")
     build.add_argument("--quiet", action="store_true")
-    info = fsub.add_parser("info", help="variables, causality and capabilities of an FMU")
+    info = fsub.add_parser(
+        "info",
+        help="variables, causality and capabilities of an FMU",
+        epilog="example:\n  corpet fmu info fmus/SecondOrderNonlinear.fmu --json",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     info.add_argument("fmu", type=Path)
     info.add_argument("--json", action="store_true", help="print JSON")
 
@@ -98,7 +113,12 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--figures", action="store_true", help="render figures of every point")
     sweep.add_argument("--quiet", action="store_true")
 
-    report = sub.add_parser("report", help="re-render report.md and figures of a run folder")
+    report = sub.add_parser(
+        "report",
+        help="re-render report.md and figures of a run folder",
+        epilog="example:\n  corpet report runs/paper_matched_delay",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     report.add_argument("run_dir", type=Path)
     return p
 
@@ -111,7 +131,7 @@ class Progress:
         self.start = time.perf_counter()
         self.last = 0.0
 
-    def __call__(self, t: float, stop: float) -> None:
+    def __call__(self, t: float, stop: float, events: int = 0) -> None:
         if not self.enabled:
             return
         now = time.perf_counter()
@@ -123,7 +143,9 @@ class Progress:
             return
         rate = t / elapsed if elapsed > 0 else 0.0
         eta = (stop - t) / rate if rate > 0 else float("inf")
-        sys.stderr.write(f"\r  t = {t:7.2f} / {stop:g} s   {rate:6.2f} sim-s/s   ETA {eta:5.1f} s ")
+        sys.stderr.write(
+            f"\r  t = {t:7.2f} / {stop:g} s   {events / elapsed:8.0f} events/s   ETA {eta:5.1f} s "
+        )
         sys.stderr.flush()
 
     def done(self) -> None:

@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from corpet_cosim.errors import SimulationError
-from corpet_cosim.kernel.engine import Simulation
+from corpet_cosim.kernel.engine import PhasedTimeout, Simulation
 from corpet_cosim.network.channel import EventLog
 from corpet_cosim.preflight import Preflight, preflight
 from corpet_cosim.report import folder
@@ -36,7 +36,7 @@ def run_scenario(
     *,
     stop: float | None = None,
     overrides: dict[str, Any] | None = None,
-    progress: Callable[[float, float], None] | None = None,
+    progress: Callable[[float, float, int], None] | None = None,
     figures: bool = True,
 ) -> RunOutcome:
     """Run a scenario into ``out_dir``. Raises ScenarioError before anything runs if the
@@ -50,6 +50,7 @@ def run_scenario(
     events_part = out / (folder.EVENTS + ".part")
     signals_part = out / (folder.SIGNALS + ".part")
     t0 = time.perf_counter()
+    PhasedTimeout.count = 0
     complete = False
     error: BaseException | None = None
     interrupted = False
@@ -60,7 +61,7 @@ def run_scenario(
 
         def on_progress(t: float) -> None:
             if progress is not None:
-                progress(t, stop_time)
+                progress(t, stop_time, PhasedTimeout.count)
 
         try:
             sim = Simulation(

@@ -82,6 +82,29 @@ def expm_apply(A: np.ndarray, v: np.ndarray) -> np.ndarray:  # pragma: no cover 
 
 
 @njit(cache=True)
+def _matvec(A: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover - compiled
+    n = A.shape[0]
+    for i in range(n):
+        acc = 0.0
+        for j in range(x.shape[0]):
+            acc += A[i, j] * x[j]
+        out[i] = acc
+
+
+@njit(cache=True)
+def _stage(
+    S: np.ndarray, dS: np.ndarray, c: float, y: np.ndarray, kappa2: float, w: np.ndarray, out: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    """out = (S + c dS) y + κ2 w."""
+    n = y.shape[0]
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += (S[i, j] + c * dS[i, j]) * y[j]
+        out[i] = acc + kappa2 * w[i]
+
+
+@njit(cache=True)
 def observer_steps(
     values: np.ndarray,
     half: np.ndarray,
@@ -106,27 +129,48 @@ def observer_steps(
     w0 = np.empty(nv)
     wm = np.empty(nv)
     w1 = np.empty(nv)
+    mid = np.empty(nv)
+    nxt = np.empty(nv)
+    a1 = np.empty(nv)
+    a2 = np.empty(nv)
+    a3 = np.empty(nv)
+    a4 = np.empty(nv)
+    y = np.empty(nv)
     for _ in range(n_steps):
         w0[:] = 0.0
         wm[:] = 0.0
         w1[:] = 0.0
         for k in range(m):
-            cur = values[k].copy()
-            mid = half[k] @ cur
-            nxt = full[k] @ cur
+            sk = signs[k]
             for i in range(nv):
-                w0[i] += signs[k] * cur[i]
-                wm[i] += signs[k] * mid[i]
-                w1[i] += signs[k] * nxt[i]
-            values[k, :] = nxt
-        Sm = S + 0.5 * h * dS
-        S1 = S + h * dS
-        a1 = S @ v + kappa2 * w0
-        a2 = Sm @ (v + 0.5 * h * a1) + kappa2 * wm
-        a3 = Sm @ (v + 0.5 * h * a2) + kappa2 * wm
-        a4 = S1 @ (v + h * a3) + kappa2 * w1
-        v = v + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-        S = S1
+                acc_m = 0.0
+                acc_n = 0.0
+                for j in range(nv):
+                    acc_m += half[k, i, j] * values[k, j]
+                    acc_n += full[k, i, j] * values[k, j]
+                mid[i] = acc_m
+                nxt[i] = acc_n
+            for i in range(nv):
+                w0[i] += sk * values[k, i]
+                wm[i] += sk * mid[i]
+                w1[i] += sk * nxt[i]
+                values[k, i] = nxt[i]
+        # RK4 stages of v' = Ŝ(t) v + κ2 w(t), Ŝ(t) = S + (t − t0) dS
+        _stage(S, dS, 0.0, v, kappa2, w0, a1)
+        for i in range(nv):
+            y[i] = v[i] + 0.5 * h * a1[i]
+        _stage(S, dS, 0.5 * h, y, kappa2, wm, a2)
+        for i in range(nv):
+            y[i] = v[i] + 0.5 * h * a2[i]
+        _stage(S, dS, 0.5 * h, y, kappa2, wm, a3)
+        for i in range(nv):
+            y[i] = v[i] + h * a3[i]
+        _stage(S, dS, h, y, kappa2, w1, a4)
+        for i in range(nv):
+            v[i] += (h / 6.0) * (a1[i] + 2.0 * a2[i] + 2.0 * a3[i] + a4[i])
+        for i in range(nv):
+            for j in range(nv):
+                S[i, j] += h * dS[i, j]
     return S, v
 
 
@@ -237,12 +281,21 @@ def _control(x0, hist, head, count, first, dt, S, v, D_hat, F, K):
     else:
         vp = v.copy()
     n = x0.shape[0]
+    nv = v.shape[0]
     X = np.empty(n)
     w = vp.copy()
+    w2 = np.empty(nv)
     for k in range(n):
-        X[k] = F @ w
-        w = S @ w
-    U = (F @ w) - _fn(X)
+        acc = 0.0
+        for j in range(nv):
+            acc += F[j] * w[j]
+        X[k] = acc
+        _matvec(S, w, w2)
+        w[:] = w2
+    acc = 0.0
+    for j in range(nv):
+        acc += F[j] * w[j]
+    U = acc - _fn(X)
     for k in range(n):
         U += K[k] * (P1[k] - X[k])
     return U, P1
@@ -276,6 +329,7 @@ def compile_rhs(
             "_sign": _sign,
             "_sat": _sat,
             "expm_apply": expm_apply,
+            "_matvec": _matvec,
         }
         exec(compile(source, "<corpet model>", "exec"), namespace)  # generated code only
         namespace["_rhs"] = njit(namespace["_rhs"])

@@ -78,7 +78,11 @@ def clear_interrupt() -> None:
 class PhasedTimeout(Event):
     """A timeout that fires in a given phase (SimPy priority) of its instant."""
 
+    #: events created so far (for the progress display)
+    count = 0
+
     def __init__(self, env: simpy.Environment, delay: int, phase: Phase) -> None:
+        PhasedTimeout.count += 1
         self.env = env
         self.callbacks: list[Any] = []
         self._value = None
