@@ -87,6 +87,8 @@ class DistributedObserver:
         m = len(self._broadcasts)
         self._values = np.array([b.extrapolate(0.0) for b in self._broadcasts]).reshape(m, nv)
         self._props: dict[float, tuple[Array, Array]] = {}
+        self._last_h = -1.0
+        self._last_props: tuple[Array, Array] = (np.zeros(0), np.zeros(0))
         self._dS = np.zeros((nv, nv))
         self._refresh_rate()
 
@@ -95,6 +97,7 @@ class DistributedObserver:
         self._broadcasts[k] = message
         self._values[k] = message.extrapolate(self.t)
         self._props.clear()
+        self._last_h = -1.0
         self._refresh_rate()
 
     def receive(self, sender: str, message: Broadcast) -> None:
@@ -122,6 +125,8 @@ class DistributedObserver:
 
     # ----------------------------------------------------------- integration
     def _propagators(self, h: float) -> tuple[Array, Array]:
+        if h == self._last_h:
+            return self._last_props
         key = round(h, 12)
         props = self._props.get(key)
         if props is None:
@@ -130,6 +135,8 @@ class DistributedObserver:
             props = (half, full)
             if len(self._props) < 16:
                 self._props[key] = props
+        self._last_h = h
+        self._last_props = props
         return props
 
     def advance_to(self, t: float) -> None:

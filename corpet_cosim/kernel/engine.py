@@ -105,13 +105,11 @@ class Metrics:
     samples: int = 0
 
     def add(self, t: float, error: float, dt: float, settle_band: float) -> None:
+        """One control instant's error (finite: outputs are checked when read)."""
         a = abs(error)
-        if not math.isfinite(a):
-            self.max_abs_error = math.inf
-            return
         self.max_abs_error = max(self.max_abs_error, a)
-        if t >= self.tail_start:
-            self.tail_max_abs_error = max(self.tail_max_abs_error, a)
+        if t >= self.tail_start and a > self.tail_max_abs_error:
+            self.tail_max_abs_error = a
         self.iae += a * dt
         if a > settle_band:
             self.settle_candidate = None
@@ -133,6 +131,7 @@ class Follower:
     disturbance: Callable[[float], float] | None
     filter: EventTriggeredFilter | None
     metrics: Metrics
+    aligned: bool = False  # D_i is a multiple of the control period
     sensor_ref: float | None = None
     u_applied: float = 0.0
     x: Array = field(default_factory=lambda: np.zeros(1))
@@ -297,6 +296,7 @@ class Simulation:
                 KIND_SENSOR, name, name, s.period, self._periodic_count(s.period, s.phase)
             )
         delay_ticks = self.tb.ticks(cfg.delay)
+        aligned = delay_ticks % self.tb.ticks(sc.time.control_period) == 0
         return Follower(
             name=name,
             n=n,
@@ -305,6 +305,7 @@ class Simulation:
             plant=plant,
             delay_ticks=delay_ticks,
             delay_line=DelayLine(delay_ticks),
+            aligned=aligned,
             disturbance=disturbance,
             filter=filt,
             metrics=Metrics(tail_start=self.stop / 2),
@@ -473,7 +474,7 @@ class Simulation:
         control event, which is the same as a PLANT-phase event since nothing else reads
         or changes this plant in between; otherwise it gets a PLANT-phase event of its own."""
         release = f.delay_line.push(tick, U)
-        if f.delay_ticks % period == 0:
+        if f.aligned:
             if tick >= f.delay_ticks:
                 f.u_applied = f.delay_line.release(tick)
                 f.plant.set_input(0, f.u_applied)
