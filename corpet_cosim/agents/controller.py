@@ -52,6 +52,7 @@ class PredictorController:
         self._cap = self.count + 1
         self._hist = np.zeros(self._cap)  # U(t) = 0 for t < 0
         self._head = 0
+        self._params = np.array([0.0, self.count, self.first, self.dt, self.D_hat])
         self.last_prediction: Array = np.zeros(model.n)
         self.last_output = 0.0
 
@@ -80,19 +81,9 @@ class PredictorController:
         """Compute U_i(t) from the state (estimate) x at t and the observer's Ŝ_i, v̂_i."""
         control = self.model.control
         if control is not None:  # chain of integrators: the whole update is compiled
-            U, P1 = control(
-                x,
-                self._hist,
-                self._head,
-                self.count,
-                self.first,
-                self.dt,
-                S_hat,
-                v_hat,
-                self.D_hat,
-                self.F,
-                self.K,
-            )
+            params = self._params
+            params[0] = self._head
+            U, P1 = control(x, self._hist, params, S_hat, v_hat, self.F, self.K)
             return self._store(float(U), P1)
         P1 = self.predict(x)
         v_p = expm_apply(S_hat * self.D_hat, v_hat) if self.D_hat > 0 else v_hat

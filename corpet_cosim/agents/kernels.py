@@ -274,8 +274,11 @@ _SCALAR_STEP = {
 SCHEMES = ("rk2", "rk4")
 
 _CONTROL_CHAIN = """
-def _control(x0, hist, head, count, first, dt, S, v, D_hat, F, K):
-    P1 = _predict(x0, hist, head, count, first, dt)
+def _control(x0, hist, params, S, v, F, K):
+    # params = (head, count, first, dt, D_hat): one array instead of five arguments
+    head = int(params[0])
+    D_hat = params[4]
+    P1 = _predict(x0, hist, head, int(params[1]), params[2], params[3])
     if D_hat > 0.0:
         vp = expm_apply(S * D_hat, v)
     else:
