@@ -147,6 +147,8 @@ class Channel:
     link: LinkModel
     weight: float
     ref: Broadcast | None = None
+    #: the sender's extrapolation v̄(τ, t̄) of ``ref`` at the latest sampling instant τ
+    ref_value: Array = field(default_factory=lambda: np.zeros(0))
 
 
 class Simulation:
@@ -321,13 +323,13 @@ class Simulation:
             self._leader_cache = (tick, value)
         return value
 
-    def _sender_broadcast(self, sender: str, tick: int) -> Broadcast:
-        t = self.tb.seconds(tick)
+    def _sender_state(self, sender: str, tick: int) -> tuple[Array, Array]:
+        """(Ŝ_j(τ), v̂_j(τ)) of a sender at a sampling instant (S and v(τ) for the leader)."""
         if sender == LEADER:
-            return Broadcast(self.S, self.leader_state(tick).copy(), t)
+            return self.S, self.leader_state(tick)
         obs = self.followers[sender].observer
-        obs.advance_to(t)
-        return obs.broadcast()
+        obs.advance_to(self.tb.seconds(tick))
+        return obs.S_hat, obs.v_hat
 
     def _at(self, tick: int, phase: Phase) -> PhasedTimeout:
         return PhasedTimeout(self.env, tick - int(self.env.now), phase)
@@ -340,22 +342,27 @@ class Simulation:
 
     # ----------------------------------------------------------- processes
     def _channel_process(self, ch: Channel) -> Generator[Event, Any, None]:
+        period = self.tb.seconds(ch.period_ticks)
         for tick in range(ch.phase_ticks, self.stop_ticks, ch.period_ticks):
             yield self._at(tick, Phase.SAMPLE)
             t = self.tb.seconds(tick)
-            msg = self._sender_broadcast(ch.sender, tick)
+            S_now, v_now = self._sender_state(ch.sender, tick)
             ref = ch.ref
             if ref is None:
                 fires = True
             else:
-                fires = self.trigger.fires(t, msg.S_hat, ref.S_hat, msg.v_hat, ref.extrapolate(t))
+                # v̄(τ, t̄) advanced by one sampling period with the cached exact propagator
+                ch.ref_value = ref.propagator(period) @ ch.ref_value
+                fires = self.trigger.fires(t, S_now, ref.S_hat, v_now, ch.ref_value)
             if not fires:
                 continue
+            msg = Broadcast(S_now.copy(), v_now.copy(), t)
             delivered, latency = ch.link.draw()
             ch.stats.record(t, delivered)
             self.events.write(t, KIND_OBSERVER, ch.sender, ch.receiver, DELIVERED if delivered else DROPPED)
             if delivered or not self.ack:
                 ch.ref = msg
+                ch.ref_value = msg.v_hat.copy()
             if delivered:
                 self._schedule_delivery(ch, msg, tick + self.tb.ticks(latency))
 
@@ -377,13 +384,17 @@ class Simulation:
         stats = self.self_stats[name]
         period, phase = self._self_period(name)
         first = True
+        ref_value = obs.v_hat.copy()
         for tick in self.tb.instants(period, phase, self.stop):
             yield self._at(tick, Phase.SAMPLE)
             t = self.tb.seconds(tick)
             obs.advance_to(t)
             ref = obs.self_broadcast
-            if first or self.trigger.fires(t, obs.S_hat, ref.S_hat, obs.v_hat, ref.extrapolate(t)):
+            if not first:
+                ref_value = ref.propagator(period) @ ref_value  # v̄_i(τ, t̄^ii), exact propagator
+            if first or self.trigger.fires(t, obs.S_hat, ref.S_hat, obs.v_hat, ref_value):
                 obs.set_self_broadcast(obs.broadcast())
+                ref_value = obs.v_hat.copy()
                 stats.record(t, True)
                 self.events.write(t, KIND_SELF, name, name, DELIVERED)
             first = False
