@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Generator
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -146,6 +147,7 @@ class Channel:
     phase_ticks: int
     link: LinkModel
     weight: float
+    period: float = 0.0
     ref: Broadcast | None = None
     #: the sender's extrapolation v̄(τ, t̄) of ``ref`` at the latest sampling instant τ
     ref_value: Array = field(default_factory=lambda: np.zeros(0))
@@ -227,18 +229,27 @@ class Simulation:
                     self.tb.ticks(edge.phase),
                     LinkModel(self._impairments(edge), sc.network.seed, k),
                     edge.weight,
+                    edge.period,
                 )
             )
         for name, cfg in sc.followers.agents.items():
             self.followers[name] = self._make_follower(name, cfg, neighbours[name])
-        env = self.env
+        # one process per sampling clock (period, phase); a clock samples its channels in
+        # a fixed order: network channels in edge order, then self, then sensor channels
+        clocks: dict[tuple[int, int], list[Callable[[int], None]]] = {}
         for ch in self.channels:
-            env.process(self._channel_process(ch))
+            clocks.setdefault((ch.period_ticks, ch.phase_ticks), []).append(partial(self._sample_channel, ch))
         for name in sc.agent_names:
-            env.process(self._self_process(name))
+            period, phase = self._self_period(name)
+            key = (self.tb.ticks(period), self.tb.ticks(phase))
+            clocks.setdefault(key, []).append(self._self_sampler(name, period))
         if sc.sensor.enabled:
+            key = (self.tb.ticks(sc.sensor.period), self.tb.ticks(sc.sensor.phase))
             for name in sc.agent_names:
-                env.process(self._sensor_process(name))
+                clocks.setdefault(key, []).append(self._sensor_sampler(name))
+        env = self.env
+        for (period_ticks, phase_ticks), samplers in clocks.items():
+            env.process(self._clock_process(period_ticks, phase_ticks, samplers))
         env.process(self._control_process(sc.agent_names))
         env.process(self._record_process())
 
@@ -341,30 +352,37 @@ class Simulation:
         return f.x
 
     # ----------------------------------------------------------- processes
-    def _channel_process(self, ch: Channel) -> Generator[Event, Any, None]:
-        period = self.tb.seconds(ch.period_ticks)
-        for tick in range(ch.phase_ticks, self.stop_ticks, ch.period_ticks):
+    def _clock_process(
+        self, period_ticks: int, phase_ticks: int, samplers: list[Callable[[int], None]]
+    ) -> Generator[Event, Any, None]:
+        """A sampling clock: at phase + k·period, each of its channels samples in turn."""
+        for tick in range(phase_ticks, self.stop_ticks, period_ticks):
             yield self._at(tick, Phase.SAMPLE)
-            t = self.tb.seconds(tick)
-            S_now, v_now = self._sender_state(ch.sender, tick)
-            ref = ch.ref
-            if ref is None:
-                fires = True
-            else:
-                # v̄(τ, t̄) advanced by one sampling period with the cached exact propagator
-                ch.ref_value = ref.propagator(period) @ ch.ref_value
-                fires = self.trigger.fires(t, S_now, ref.S_hat, v_now, ch.ref_value)
-            if not fires:
-                continue
-            msg = Broadcast(S_now.copy(), v_now.copy(), t)
-            delivered, latency = ch.link.draw()
-            ch.stats.record(t, delivered)
-            self.events.write(t, KIND_OBSERVER, ch.sender, ch.receiver, DELIVERED if delivered else DROPPED)
-            if delivered or not self.ack:
-                ch.ref = msg
-                ch.ref_value = msg.v_hat.copy()
-            if delivered:
-                self._schedule_delivery(ch, msg, tick + self.tb.ticks(latency))
+            for sample in samplers:
+                sample(tick)
+
+    def _sample_channel(self, ch: Channel, tick: int) -> None:
+        """A sampling instant of channel j → i: the sender evaluates paper eq. (9)."""
+        t = self.tb.seconds(tick)
+        S_now, v_now = self._sender_state(ch.sender, tick)
+        ref = ch.ref
+        if ref is None:
+            fires = True
+        else:
+            # v̄(τ, t̄) advanced by one sampling period with the cached exact propagator
+            ch.ref_value = ref.propagator(ch.period) @ ch.ref_value
+            fires = self.trigger.fires(t, S_now, ref.S_hat, v_now, ch.ref_value)
+        if not fires:
+            return
+        msg = Broadcast(S_now.copy(), v_now.copy(), t)
+        delivered, latency = ch.link.draw()
+        ch.stats.record(t, delivered)
+        self.events.write(t, KIND_OBSERVER, ch.sender, ch.receiver, DELIVERED if delivered else DROPPED)
+        if delivered or not self.ack:
+            ch.ref = msg
+            ch.ref_value = msg.v_hat.copy()
+        if delivered:
+            self._schedule_delivery(ch, msg, tick + self.tb.ticks(latency))
 
     def _schedule_delivery(self, ch: Channel, msg: Broadcast, tick: int) -> None:
         if tick >= self.stop_ticks:
@@ -379,27 +397,30 @@ class Simulation:
 
         ev.callbacks.append(deliver)
 
-    def _self_process(self, name: str) -> Generator[Event, Any, None]:
+    def _self_sampler(self, name: str, period: float) -> Callable[[int], None]:
+        """The self channel i → i: i's own last broadcast, triggered by the same rule."""
         obs = self.followers[name].observer
         stats = self.self_stats[name]
-        period, phase = self._self_period(name)
-        first = True
-        ref_value = obs.v_hat.copy()
-        for tick in self.tb.instants(period, phase, self.stop):
-            yield self._at(tick, Phase.SAMPLE)
+        first = [True]
+        ref_value = [obs.v_hat.copy()]  # v̄_i(τ, t̄^ii) at the latest sampling instant
+
+        def sample(tick: int) -> None:
             t = self.tb.seconds(tick)
             obs.advance_to(t)
             ref = obs.self_broadcast
-            if not first:
-                ref_value = ref.propagator(period) @ ref_value  # v̄_i(τ, t̄^ii), exact propagator
-            if first or self.trigger.fires(t, obs.S_hat, ref.S_hat, obs.v_hat, ref_value):
+            if not first[0]:  # advanced by one period with the exact propagator
+                ref_value[0] = ref.propagator(period) @ ref_value[0]
+            if first[0] or self.trigger.fires(t, obs.S_hat, ref.S_hat, obs.v_hat, ref_value[0]):
                 obs.set_self_broadcast(obs.broadcast())
-                ref_value = obs.v_hat.copy()
+                ref_value[0] = obs.v_hat.copy()
                 stats.record(t, True)
                 self.events.write(t, KIND_SELF, name, name, DELIVERED)
-            first = False
+            first[0] = False
 
-    def _sensor_process(self, name: str) -> Generator[Event, Any, None]:
+        return sample
+
+    def _sensor_sampler(self, name: str) -> Callable[[int], None]:
+        """The sensor channel of PETM-B (paper Section V-A)."""
         f = self.followers[name]
         s = self.sc.sensor
         trig = SensorTrigger(s.delta_phi, s.gamma_phi, always=s.policy == "periodic")
@@ -409,15 +430,15 @@ class Simulation:
         stats = self.sensor_stats[name]
         assert f.filter is not None
         filt = f.filter
-        for tick in self.tb.instants(s.period, s.phase, self.stop):
-            yield self._at(tick, Phase.SAMPLE)
+
+        def sample(tick: int) -> None:
             t = self.tb.seconds(tick)
             y = self._read_plant(f, t)[0]
             f.observer.advance_to(t)
             phi = float(y - self.F @ f.observer.self_extrapolation(t))  # φ_i = Y_i − F v̄_i(t, t̄^ii)
             filt.sample()
             if not trig.fires(t, phi, f.sensor_ref):
-                continue
+                return
             delivered, latency = link.draw()
             stats.record(t, delivered)
             self.events.write(t, KIND_SENSOR, name, name, DELIVERED if delivered else DROPPED)
@@ -428,6 +449,8 @@ class Simulation:
                 if at < self.stop_ticks:
                     ev = self._at(at, Phase.DELIVER)
                     ev.callbacks.append(lambda _e, value=phi: filt.deliver(value))
+
+        return sample
 
     def _index(self, name: str) -> int:
         return self.sc.agent_names.index(name)
