@@ -215,9 +215,13 @@ def main() -> None:
     )
     sizes = [4, 16, 64] if args.quick else [4, 16, 64, 256]
     rows = scaling_benchmark(sizes, stop=10.0)
-    print(f"{'N':>5} {'wall (s)':>9} {'events/s':>10} {'peak MiB':>9}   (10 s simulated)")
+    print(
+        f"{'N':>5} {'wall (s)':>9} {'SimPy events/s':>15} {'control updates/s':>18} {'peak MiB':>9}   (10 s)"
+    )
     for r in rows:
-        print(f"{r['n']:>5} {r['wall_s']:>9.2f} {r['events_per_s']:>10.0f} {r['peak_mib']:>9.0f}")
+        updates = r["n"] * 10.0 / 0.001 / r["wall_s"]
+        cols = f"{r['n']:>5} {r['wall_s']:>9.2f} {r['events_per_s']:>15.0f} {updates:>18.0f}"
+        print(f"{cols} {r['peak_mib']:>9.0f}")
     ns = np.log([r["n"] for r in rows])
     ws = np.log([r["wall_s"] for r in rows])
     slope = float(np.polyfit(ns, ws, 1)[0])
