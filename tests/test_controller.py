@@ -144,3 +144,31 @@ def test_model_mismatch_runs_with_bounded_error():
     sim = simulate("paper_matched_delay", {"followers.defaults.plant.parameters.b": 0.3}, stop=10.0)
     worst = max(tails(sim).values())
     assert 1e-4 < worst <= 0.2
+
+
+def test_compiled_models_are_cached_on_disk(tmp_path, monkeypatch):
+    from corpet_cosim.agents import kernels
+
+    monkeypatch.setenv("CORPET_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setattr(kernels, "_RHS_CACHE", {})
+    model = ControllerModel(["0.25*x + 0.01*cos(x)"], 1, "rk2")
+    files = list((tmp_path / "cache" / "jit").glob("corpet_model_*.py"))
+    assert len(files) == 1 and "@njit(cache=True)" in files[0].read_text()
+    hist = np.zeros(11)
+    # x' = 0.25 x + 0.01 cos x from 0 over 10 ms with u = 0: tiny, positive drift
+    got = model.predict_history(np.array([0.0]), hist, 10, 10, 0.001, 0.001)[0]
+    assert got == pytest.approx(0.01 * 0.01, rel=1e-2)
+
+
+def test_unwritable_cache_falls_back_to_memory(tmp_path, monkeypatch):
+    from corpet_cosim.agents import kernels
+
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    monkeypatch.setenv("CORPET_CACHE_DIR", str(blocker))
+    monkeypatch.setattr(kernels, "_RHS_CACHE", {})
+    assert kernels.cache_dir() is None
+    model = ControllerModel(["-x"], 1, "rk4")
+    hist = np.zeros(101)
+    got = model.predict_history(np.array([1.0]), hist, 100, 100, 0.001, 0.001)[0]
+    assert got == pytest.approx(math.exp(-0.1), abs=1e-12)
