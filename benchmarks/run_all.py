@@ -86,19 +86,16 @@ def paper_benchmark() -> dict[str, float]:
     sim.run()
     sim_wall = time.perf_counter() - t0
     sim.close()
-    from corpet_cosim.runner import run_scenario
-
     with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        run_scenario(loaded, Path(tmp) / "run")
-        run_wall = time.perf_counter() - t0
+        cmd = [sys.executable, "-m", "corpet_cosim.cli", "run", str(PAPER), "--quiet"]
+        subprocess.run([*cmd, "--out", f"{tmp}/warm"], check=True, cwd=ROOT)  # fills the JIT cache
+        walls = {}
+        for label, extra in (("cli_s", ["--no-figures"]), ("cli_figures_s", [])):
+            t0 = time.perf_counter()
+            subprocess.run([*cmd, "--out", f"{tmp}/{label}", *extra], check=True, cwd=ROOT)
+            walls[label] = time.perf_counter() - t0
     floor = fmu_floor(loaded.scenario.time.stop, loaded.scenario.time.control_period)
-    return {
-        "simulation_s": sim_wall,
-        "corpet_run_s": run_wall,
-        "fmu_floor_s": floor,
-        "ratio": sim_wall / floor,
-    }
+    return {"simulation_s": sim_wall, **walls, "fmu_floor_s": floor, "ratio": sim_wall / floor}
 
 
 def random_scenario(n: int, stop: float, seed: int, folder: Path) -> Path:
@@ -209,8 +206,8 @@ def main() -> None:
         )
     paper = paper_benchmark()
     print(
-        f"paper scenario 4 × 20 s: simulation {paper['simulation_s']:.2f} s (target ≤ 3), "
-        f"corpet run with files and figures {paper['corpet_run_s']:.2f} s; "
+        f"paper scenario 4 × 20 s: simulation {paper['simulation_s']:.2f} s (target ≤ 3); whole "
+        f"`corpet run` process {paper['cli_s']:.2f} s, {paper['cli_figures_s']:.2f} s with figures; "
         f"FMU floor (FMPy alone) {paper['fmu_floor_s']:.2f} s; ratio {paper['ratio']:.2f} (target ≤ 5)"
     )
     sizes = [4, 16, 64] if args.quick else [4, 16, 64, 256]
