@@ -29,6 +29,7 @@ lint: $(STAMP)
 
 bench: fmus
 	$(BIN)/python benchmarks/run_all.py
+	$(BIN)/python benchmarks/sweep_bench.py
 
 clean:
 	rm -rf $(VENV) fmus/*.fmu fmus/.build runs build *.egg-info
