@@ -196,17 +196,8 @@ def _sat(x: float) -> float:  # pragma: no cover - compiled
     return -1.0 if x < -1.0 else (1.0 if x > 1.0 else x)
 
 
-_PREDICT_VECTOR = """
-def _predict(x0, hist, head, count, first, dt):
-    n = x0.shape[0]
-    cap = hist.shape[0]
-    x = x0.copy()
-    k1 = np.empty(n)
-    k2 = np.empty(n)
-    k3 = np.empty(n)
-    k4 = np.empty(n)
-    y = np.empty(n)
-    idx = head - count
+# the walk over the ring buffer of held inputs, oldest first, shared by both predictors
+_RING_LOOP = """    idx = head - count
     if idx < 0:
         idx += cap
     h = first
@@ -217,7 +208,19 @@ def _predict(x0, hist, head, count, first, dt):
             idx = 0
 {step}
         h = dt
-    return x
+"""
+
+_PREDICT_VECTOR = """
+def _predict(x0, hist, head, count, first, dt):
+    n = x0.shape[0]
+    cap = hist.shape[0]
+    x = x0.copy()
+    k1 = np.empty(n)
+    k2 = np.empty(n)
+    k3 = np.empty(n)
+    k4 = np.empty(n)
+    y = np.empty(n)
+{loop}    return x
 """
 
 _VECTOR_STEP = {
@@ -247,18 +250,7 @@ _PREDICT_SCALAR = """
 def _predict(x0, hist, head, count, first, dt):
     cap = hist.shape[0]
     x = x0[0]
-    idx = head - count
-    if idx < 0:
-        idx += cap
-    h = first
-    for _ in range(count):
-        u = hist[idx]
-        idx += 1
-        if idx == cap:
-            idx = 0
-{step}
-        h = dt
-    out = np.empty(1)
+{loop}    out = np.empty(1)
     out[0] = x
     return out
 """
@@ -401,9 +393,18 @@ def compile_rhs(
     if triple is None:
         parts = [source]
         if scalar_source is not None:
-            parts += [scalar_source, _PREDICT_SCALAR.replace("{step}", _SCALAR_STEP[scheme].strip("\n"))]
+            parts += [
+                scalar_source,
+                _PREDICT_SCALAR.replace("{loop}", _RING_LOOP).replace(
+                    "{step}", _SCALAR_STEP[scheme].strip("\n")
+                ),
+            ]
         else:
-            parts.append(_PREDICT_VECTOR.replace("{step}", _VECTOR_STEP[scheme].strip("\n")))
+            parts.append(
+                _PREDICT_VECTOR.replace("{loop}", _RING_LOOP).replace(
+                    "{step}", _VECTOR_STEP[scheme].strip("\n")
+                )
+            )
         if fn_source is not None:
             parts += [fn_source, _CONTROL_CHAIN]
         namespace = _load_module(_module_source(parts))
