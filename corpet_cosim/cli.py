@@ -189,8 +189,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     _terminate_as_interrupt()
     progress = Progress(not args.quiet)
+    overrides = {"time.stop": args.stop} if args.stop is not None else None
     outcome = run_scenario(
-        args.scenario, args.out, stop=args.stop, progress=progress, figures=not args.no_figures
+        args.scenario, args.out, overrides=overrides, progress=progress, figures=not args.no_figures
     )
     progress.done()
     if not args.quiet:
@@ -344,6 +345,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("corpet: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except OSError as exc:  # e.g. an output folder that cannot be created or written
+        if args.debug:
+            raise
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"corpet: {where}{exc.strerror or exc} (check the path and its permissions)", file=sys.stderr)
+        return EXIT_BAD_INPUT
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -161,3 +161,19 @@ def test_usage_error_exits_2():
     result = corpet("run")
     assert result.returncode == 2 and "Traceback" not in result.stderr
     assert "example" in corpet("run", "--help").stdout
+
+
+def test_stop_override_and_bad_output_folder(tmp_path, fmus):
+    scenario = _short_scenario(tmp_path)
+    out = tmp_path / "o"
+    result = corpet("run", str(scenario), "--out", str(out), "--stop", "0.5", "--quiet", "--no-figures")
+    assert result.returncode == 0, result.stderr
+    assert json.loads((out / "report.json").read_text())["stop_time"] == 0.5
+    assert "stop: 0.5" in (out / "scenario.resolved.yaml").read_text()
+    bad = corpet("run", str(scenario), "--out", str(out), "--stop", "-1", "--quiet")
+    assert bad.returncode == 2 and "time.stop: Input should be greater than 0" in bad.stderr
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    nowrite = corpet("run", str(scenario), "--out", str(blocker / "run"), "--quiet")
+    assert nowrite.returncode == 2 and "Not a directory" in nowrite.stderr
+    assert "Traceback" not in bad.stderr + nowrite.stderr
