@@ -80,29 +80,33 @@ class EdgeConfig(ChannelImpairments):
 
 
 class NetworkConfig(Strict):
-    edges: list[EdgeConfig] = Field(min_length=1)
+    edges: list[EdgeConfig] = Field(min_length=1, description="the channels j → i (a_ij ≠ 0)")
     self_periods: dict[str, Positive] = Field(
         default_factory=dict, description="period T^ii of each follower's self channel (s)"
     )
-    self_phases: dict[str, NonNegative] = Field(default_factory=dict)
-    latency: NonNegative = 0.0
-    jitter: NonNegative = 0.0
-    loss: Probability = 0.0
-    seed: int = 1
+    self_phases: dict[str, NonNegative] = Field(
+        default_factory=dict, description="offset of each self channel's first sampling instant (s)"
+    )
+    latency: NonNegative = Field(0.0, description="delivery latency of every channel (s)")
+    jitter: NonNegative = Field(0.0, description="uniform extra latency in [0, jitter] (s)")
+    loss: Probability = Field(0.0, description="probability that a transmission is dropped")
+    seed: int = Field(1, description="seed of the channels' random streams")
 
 
 class TriggerConfig(Strict):
-    policy: Literal["petm", "periodic"] = "petm"
-    delta_S: NonNegative = 0.1
-    delta_v: NonNegative = 0.1
-    gamma_S: NonNegative = 0.5
-    gamma_v: NonNegative = 0.5
+    policy: Literal["petm", "periodic"] = Field(
+        "petm", description="paper eq. (9), or every sampling instant"
+    )
+    delta_S: NonNegative = Field(0.1, description="δ_S of h_S")
+    delta_v: NonNegative = Field(0.1, description="δ_v of h_v")
+    gamma_S: NonNegative = Field(0.5, description="γ_S of h_S (1/s)")
+    gamma_v: NonNegative = Field(0.5, description="γ_v of h_v (1/s)")
 
 
 class ObserverConfig(Strict):
-    kappa1: Positive = 3.0
-    kappa2: Positive = 3.0
-    trigger: TriggerConfig = TriggerConfig()
+    kappa1: Positive = Field(3.0, description="κ1, gain of the Ŝ_i update (eq. 6)")
+    kappa2: Positive = Field(3.0, description="κ2, gain of the v̂_i update (eq. 7)")
+    trigger: TriggerConfig = Field(TriggerConfig(), description="the transmission rule of every channel")
     max_step: Positive = Field(1e-3, description="largest RK4 step of the observer integration (s)")
 
 
@@ -111,9 +115,11 @@ class PlantConfig(Strict):
     input: str = Field("u", description="the FMU input that receives U_i(t - D_i)")
     output: str | list[str] = Field("x", description="FMU output(s): the state X_i, regulated one first")
     disturbance_input: str = Field("d", description="the FMU input that receives the disturbance")
-    parameters: dict[str, Finite] = Field(default_factory=dict)
-    start: dict[str, Finite] = Field(default_factory=dict)
-    interface: Literal["auto", "cs", "me"] = "auto"
+    parameters: dict[str, Finite] = Field(default_factory=dict, description="FMU parameters set before init")
+    start: dict[str, Finite] = Field(default_factory=dict, description="start values (e.g. the state x)")
+    interface: Literal["auto", "cs", "me"] = Field(
+        "auto", description="Co-Simulation, Model Exchange (integrated by us), or CS when offered"
+    )
 
     @property
     def outputs(self) -> list[str]:
@@ -121,7 +127,7 @@ class PlantConfig(Strict):
 
 
 class FollowerConfig(Strict):
-    plant: PlantConfig
+    plant: PlantConfig = Field(description="the plant FMU and its variable mapping")
     model: str | list[str] = Field(description="the controller's known f_i (expressions)")
     delay: Positive = Field(description="actuator-channel delay D_i (s)")
     delay_estimate: NonNegative | None = Field(None, description="D̂_i (s); default: the true delay")
@@ -144,18 +150,18 @@ class FollowerConfig(Strict):
 
 
 class FollowersConfig(Strict):
-    defaults: dict[str, object] = Field(default_factory=dict)
-    agents: dict[str, FollowerConfig] = Field(min_length=1)
+    defaults: dict[str, object] = Field(default_factory=dict, description="follower fields shared by all")
+    agents: dict[str, FollowerConfig] = Field(min_length=1, description="the followers, by name")
 
 
 class SensorConfig(ChannelImpairments):
-    enabled: bool = False
-    policy: Literal["petm", "periodic"] = "petm"
-    period: Positive = 0.01
-    phase: NonNegative = 0.0
-    delta_phi: NonNegative = 0.05
-    gamma_phi: NonNegative = 0.5
-    L: Finite = -5.0
+    enabled: bool = Field(False, description="turn the PETM-B sensor channel and filter on")
+    policy: Literal["petm", "periodic"] = Field("petm", description="h_φ of Section V-A, or every instant")
+    period: Positive = Field(0.01, description="sampling period 𝒯_i of the sensor channel (s)")
+    phase: NonNegative = Field(0.0, description="offset of the first sampling instant (s)")
+    delta_phi: NonNegative = Field(0.05, description="δ_φ of h_φ")
+    gamma_phi: NonNegative = Field(0.5, description="γ_φ of h_φ (1/s)")
+    L: Finite = Field(-5.0, description="filter gain L_i (must be negative)")
 
 
 class ControllerConfig(Strict):
@@ -168,20 +174,22 @@ class ControllerConfig(Strict):
 class SweepConfig(Strict):
     """A parameter grid for ``corpet sweep`` (dotted scenario keys → values)."""
 
-    grid: dict[str, list[bool | int | float | str]] = Field(default_factory=dict)
+    grid: dict[str, list[bool | int | float | str]] = Field(
+        default_factory=dict, description="dotted scenario key → list of values"
+    )
 
 
 class Scenario(Strict):
-    name: str = "scenario"
-    description: str = ""
-    time: TimeConfig
-    leader: LeaderConfig
-    network: NetworkConfig
-    observer: ObserverConfig = ObserverConfig()
-    followers: FollowersConfig
-    sensor: SensorConfig = SensorConfig()
-    controller: ControllerConfig = ControllerConfig()
-    sweep: SweepConfig | None = None
+    name: str = Field("scenario", description="shown in reports and figures")
+    description: str = Field("", description="free text")
+    time: TimeConfig = Field(description="stop time, control period, recording")
+    leader: LeaderConfig = Field(description="the exosystem")
+    network: NetworkConfig = Field(description="channels, self periods, impairments")
+    observer: ObserverConfig = Field(ObserverConfig(), description="the distributed observer (PETM-A)")
+    followers: FollowersConfig = Field(description="plants, models, delays, gains")
+    sensor: SensorConfig = Field(SensorConfig(), description="the sensor channel (PETM-B)")
+    controller: ControllerConfig = Field(ControllerConfig(), description="the control law")
+    sweep: SweepConfig | None = Field(None, description="a grid for `corpet sweep`")
 
     @field_validator("name")
     @classmethod
