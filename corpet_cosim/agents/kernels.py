@@ -22,15 +22,22 @@ from numba import njit
 
 
 @njit(cache=True)
+def _inf_norm(A: np.ndarray) -> float:  # pragma: no cover - compiled
+    """The maximum absolute row sum ‖A‖∞."""
+    norm = 0.0
+    for i in range(A.shape[0]):
+        row = 0.0
+        for j in range(A.shape[1]):
+            row += abs(A[i, j])
+        norm = max(norm, row)
+    return norm
+
+
+@njit(cache=True)
 def expm_matrix(A: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
     """expm(A) for a small matrix: Taylor series on A / 2^s, then s squarings."""
     n = A.shape[0]
-    norm = 0.0
-    for i in range(n):
-        row = 0.0
-        for j in range(n):
-            row += abs(A[i, j])
-        norm = max(norm, row)
+    norm = _inf_norm(A)
     s = 0
     while norm > 0.25 and s < 60:
         norm *= 0.5
@@ -53,12 +60,7 @@ def expm_apply(A: np.ndarray, v: np.ndarray) -> np.ndarray:  # pragma: no cover 
     """expm(A) @ v: a Taylor series on A / s applied s times (scaling and squaring of the
     matrix when ‖A‖ is large); accurate to ~1e-15 relative."""
     n = A.shape[0]
-    norm = 0.0
-    for i in range(n):
-        row = 0.0
-        for j in range(n):
-            row += abs(A[i, j])
-        norm = max(norm, row)
+    norm = _inf_norm(A)
     if norm > 4.0:
         return expm_matrix(A) @ v
     steps = max(1, int(math.ceil(norm / 0.5)))  # noqa: RUF046 - numba needs the int
