@@ -115,3 +115,15 @@ def test_interrupted_run_keeps_what_it_computed(tmp_path, fmus, sig):
     assert len(rows) > 10 and all(len(r.split(",")) == width for r in rows)
     events = (out / "events.csv").read_text().splitlines()
     assert events[0] == "time,kind,from,to,outcome" and len(events) > 1
+
+
+def test_without_acknowledgement_a_dropped_leader_message_is_never_repeated():
+    """ack: false is fire and forget: the leader's reference moves on every send, and since its
+    extrapolation is exact its rule never fires again, so one drop at t = 0 starves the network."""
+    total = {"network.edges.0.loss": 1.0}
+    acked = simulate("paper_observer", total, stop=1.0)
+    plain = simulate("paper_observer", {**total, "network.ack": False}, stop=1.0)
+    leader_acked = acked.channels[0].stats
+    leader_plain = plain.channels[0].stats
+    assert leader_acked.count == leader_acked.periodic_count == 100  # re-sent at every instant
+    assert leader_plain.count == 1 and leader_plain.dropped == 1

@@ -96,8 +96,3 @@ class PredictorController:
         self.last_prediction = P1
         self.last_output = U
         return U
-
-
-def gain_margin(K: float, ell: float) -> float:
-    """K_i + ℓ; the paper's gain condition is K_i + ℓ < 0."""
-    return K + ell

@@ -19,7 +19,7 @@ along the exact flow expm(±S h) v.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -115,14 +115,3 @@ class ControllerModel:
             down = self.f_value(self.n - 1, point)
             worst = max(worst, abs(up - down) / (2 * h))
         return worst
-
-
-def make_callable(model: ControllerModel) -> Callable[[Array, float], Array]:
-    """A plain-Python x' = rhs(x, u) (for tests and references)."""
-
-    def fn(x: Array, u: float) -> Array:
-        out = np.empty(model.n)
-        model.rhs(np.asarray(x, dtype=float), float(u), out)
-        return out
-
-    return fn

@@ -179,7 +179,7 @@ class Simulation:
         self.v0 = np.array(sc.leader.v0, dtype=float)
         self.F = np.array(sc.leader.output_row, dtype=float)
         self.nv = len(self.v0)
-        self.ack = True
+        self.ack = sc.network.ack
         self._leader_cache: tuple[int, Array] = (-1, self.v0)
         self.followers: dict[str, Follower] = {}
         self.channels: list[Channel] = []

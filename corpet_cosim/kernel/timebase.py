@@ -36,10 +36,6 @@ class TimeBase:
     def seconds(self, ticks: int) -> float:
         return ticks * self.tick
 
-    def is_multiple(self, seconds: float) -> bool:
-        n = round(seconds / self.tick)
-        return abs(n * self.tick - seconds) <= 1e-9 * max(1.0, abs(seconds))
-
     def instants(self, period: float, phase: float, stop: float) -> range:
         """Tick counts of ``phase + k * period`` in [0, stop)."""
         p = self.ticks(period)

@@ -30,6 +30,3 @@ class DelayLine:
         while q and q[0][0] <= now:
             self.current = q.popleft()[1]
         return self.current
-
-    def next_release(self) -> int | None:
-        return self._queue[0][0] if self._queue else None

@@ -91,6 +91,10 @@ class NetworkConfig(Strict):
     jitter: NonNegative = Field(0.0, description="uniform extra latency in [0, jitter] (s)")
     loss: Probability = Field(0.0, description="probability that a transmission is dropped")
     seed: int = Field(1, description="seed of the channels' random streams")
+    ack: bool = Field(
+        True,
+        description="a sender learns of a drop at once and re-sends while its rule fires (false: no ack)",
+    )
 
 
 class TriggerConfig(Strict):
