@@ -166,3 +166,35 @@ def test_many_tiny_steps_equal_one_big_step(fmus):
         a.step_to(k * 1e-3)
     b.step_to(1.0)
     assert abs(a.output() - b.output()) <= 1e-10
+
+
+def test_model_exchange_only_fmu_is_integrated_by_the_adapter(fmus, tmp_path):
+    """An FMU without Co-Simulation: 'auto' picks Model Exchange and our RK4 steps it."""
+    import re
+
+    src = fmus / "SecondOrderNonlinear.fmu"
+    dst = tmp_path / "MeOnly.fmu"
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                data = re.sub(rb"<CoSimulation.*?</CoSimulation>", b"", data, flags=re.S)
+            zout.writestr(item, data)
+    _, outputs, start = RHS["SecondOrderNonlinear"]
+    plant = Plant(open_fmu(dst), agent="me", inputs=["u", "d"], outputs=outputs, start=start)
+    assert plant.kind == "me"
+    plant.close()
+    me = _simulate(dst, outputs, start, "auto")
+    cs = _simulate(src, outputs, start, "cs")
+    assert np.max(np.abs(me - cs)) <= 1e-7
+
+
+def test_closed_loop_with_model_exchange_matches_co_simulation(fmus):
+    from helpers import simulate, tails
+
+    cs = simulate("paper_matched_delay", {"followers.defaults.plant.interface": "cs"}, stop=2.0)
+    me = simulate("paper_matched_delay", {"followers.defaults.plant.interface": "me"}, stop=2.0)
+    assert [f.plant.kind for f in me.followers.values()] == ["me"] * 4
+    for name in cs.followers:
+        assert abs(cs.followers[name].metrics.iae - me.followers[name].metrics.iae) <= 1e-6
+        assert abs(tails(cs)[name] - tails(me)[name]) <= 1e-6
