@@ -181,3 +181,14 @@ def test_duplicate_agent(tmp_path):
     assert probs == [
         f"{p}:16: followers.agents.f1: duplicate key 'f1' (each key may appear once; merge the two entries)"
     ]
+
+
+def test_schema_and_graph_problems_come_together(tmp_path):
+    text = BASE.replace("control_period: 0.001", "control_perod: 0.001").replace(
+        "- {from: f1, to: f2, period: 0.02}", "- {from: f9, to: f2, period: 0.02}"
+    )
+    probs, p = _problems(tmp_path, text)
+    joined = "\n".join(probs)
+    assert "time.control_perod: unknown key" in joined
+    assert f"{p}:7: network.edges[1].from: unknown sender 'f9'" in joined
+    assert "f2 cannot be reached from the leader" in joined

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import copy
 import re
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -341,72 +341,73 @@ def semantic_problems(sc: Scenario, file: str, lines: Mapping[Loc, int]) -> list
                 ("followers", "agents", name),
                 f"agent name {name!r} must start with a letter and use [A-Za-z0-9_-]",
             )
-    tick = sc.time.tick
-    for name in ("control_period", "record_interval", "stop"):
-        if _ticks_problem(getattr(sc.time, name), tick):
-            add(
-                ("time", name), f"{getattr(sc.time, name)} is not a multiple of the time base tick {tick:g} s"
-            )
     if sc.time.control_period > sc.time.stop:
         add(("time", "control_period"), "control_period is longer than the stop time")
-    out += _edge_problems(sc, file, lines)
+    out += graph_problems([(k, e.sender, e.to) for k, e in enumerate(sc.network.edges)], agents, file, lines)
     for name in list(sc.network.self_periods) + list(sc.network.self_phases):
         if name not in agents:
             add(("network", "self_periods", name), f"unknown follower {name!r}", did_you_mean(name, agents))
-    for name, period in sc.network.self_periods.items():
-        if _ticks_problem(period, tick):
-            add(
-                ("network", "self_periods", name), f"period {period} is not a multiple of the tick {tick:g} s"
-            )
-    unreachable = _unreachable(agents, sc.network.edges)
-    if unreachable:
-        add(
-            ("network", "edges"),
-            "the graph has no directed spanning tree rooted at the leader: "
-            f"{', '.join(unreachable)} cannot be reached from the leader",
-            "add edges so that every follower is reachable from the leader",
-        )
+    out += _time_base_problems(sc, file, lines)
     out += _follower_problems(sc, file, lines)
-    if sc.sensor.enabled and _ticks_problem(sc.sensor.period, tick):
-        add(("sensor", "period"), f"period {sc.sensor.period} is not a multiple of the tick {tick:g} s")
     return out
 
 
-def _edge_problems(sc: Scenario, file: str, lines: Mapping[Loc, int]) -> list[Problem]:
-    out: list[Problem] = []
-    agents = sc.agent_names
+def _time_base_problems(sc: Scenario, file: str, lines: Mapping[Loc, int]) -> list[Problem]:
+    """Every period, phase and time must be a whole number of ticks of the time base."""
     tick = sc.time.tick
+    checks: list[tuple[Loc, float]] = [
+        (("time", n), getattr(sc.time, n)) for n in ("control_period", "record_interval", "stop")
+    ]
+    for k, edge in enumerate(sc.network.edges):
+        checks += [
+            (("network", "edges", k, "period"), edge.period),
+            (("network", "edges", k, "phase"), edge.phase),
+        ]
+    checks += [(("network", "self_periods", n), p) for n, p in sc.network.self_periods.items()]
+    checks += [(("network", "self_phases", n), p) for n, p in sc.network.self_phases.items()]
+    if sc.sensor.enabled:
+        checks += [(("sensor", "period"), sc.sensor.period), (("sensor", "phase"), sc.sensor.phase)]
+    return [
+        Problem(
+            f"{value} is not a multiple of the time base tick {tick:g} s",
+            file=file,
+            line=_line_for(lines, loc),
+            field=_dotted(loc),
+            hint="use a multiple of time.tick, or a smaller tick",
+        )
+        for loc, value in checks
+        if _ticks_problem(value, tick)
+    ]
+
+
+def graph_problems(
+    edges: Sequence[tuple[int, str, str]], agents: Sequence[str], file: str, lines: Mapping[Loc, int]
+) -> list[Problem]:
+    """Checks of the graph alone, on (index, sender, receiver) triples: unknown agents,
+    self-loops, duplicates, and a directed spanning tree rooted at the leader. Also run on
+    raw data when the schema rejects other fields, so these come in the same report."""
+    out: list[Problem] = []
 
     def add(loc: Loc, message: str, hint: str | None = None) -> None:
         out.append(Problem(message, file=file, line=_line_for(lines, loc), field=_dotted(loc), hint=hint))
 
     pairs: set[tuple[str, str]] = set()
-    for k, edge in enumerate(sc.network.edges):
+    for k, sender, receiver in edges:
         loc: Loc = ("network", "edges", k)
-        if edge.sender != LEADER and edge.sender not in agents:
-            add(
-                (*loc, "from"),
-                f"unknown sender {edge.sender!r}",
-                did_you_mean(edge.sender, [LEADER, *agents]),
-            )
-        if edge.to == LEADER:
+        if sender != LEADER and sender not in agents:
+            add((*loc, "from"), f"unknown sender {sender!r}", did_you_mean(sender, [LEADER, *agents]))
+        if receiver == LEADER:
             add((*loc, "to"), "the leader receives nothing; edges go from the leader to followers")
-        elif edge.to not in agents:
-            add((*loc, "to"), f"unknown receiver {edge.to!r}", did_you_mean(edge.to, agents))
-        if edge.sender == edge.to:
-            add(loc, f"self-loop {edge.sender} -> {edge.to}", "set the self channel in network.self_periods")
-        if (edge.sender, edge.to) in pairs:
-            add(loc, f"duplicate edge {edge.sender} -> {edge.to}", "each ordered pair may appear once")
-        pairs.add((edge.sender, edge.to))
-        if _ticks_problem(edge.period, tick) or _ticks_problem(edge.phase, tick):
-            add((*loc, "period"), f"period/phase not a multiple of the time base tick {tick:g} s")
-    return out
-
-
-def _unreachable(agents: list[str], edges: Iterable[Any]) -> list[str]:
+        elif receiver not in agents:
+            add((*loc, "to"), f"unknown receiver {receiver!r}", did_you_mean(receiver, list(agents)))
+        if sender == receiver:
+            add(loc, f"self-loop {sender} -> {receiver}", "set the self channel in network.self_periods")
+        if (sender, receiver) in pairs:
+            add(loc, f"duplicate edge {sender} -> {receiver}", "each ordered pair may appear once")
+        pairs.add((sender, receiver))
     children: dict[str, list[str]] = {}
-    for e in edges:
-        children.setdefault(e.sender, []).append(e.to)
+    for _, sender, receiver in edges:
+        children.setdefault(sender, []).append(receiver)
     seen = {LEADER}
     stack = [LEADER]
     while stack:
@@ -414,7 +415,29 @@ def _unreachable(agents: list[str], edges: Iterable[Any]) -> list[str]:
             if nxt not in seen:
                 seen.add(nxt)
                 stack.append(nxt)
-    return [a for a in agents if a not in seen]
+    unreachable = [a for a in agents if a not in seen]
+    if unreachable:
+        add(
+            ("network", "edges"),
+            "the graph has no directed spanning tree rooted at the leader: "
+            f"{', '.join(unreachable)} cannot be reached from the leader",
+            "add edges so that every follower is reachable from the leader",
+        )
+    return out
+
+
+def _raw_graph(data: Any) -> tuple[list[tuple[int, str, str]], list[str]] | None:
+    """The graph of raw scenario data, if it is well-formed enough to check."""
+    try:
+        agents = list(data["followers"]["agents"])
+        edges = [(k, e["from"], e["to"]) for k, e in enumerate(data["network"]["edges"])]
+    except (KeyError, TypeError):
+        return None
+    if all(isinstance(a, str) for a in agents) and all(
+        isinstance(x, str) for _, *pair in edges for x in pair
+    ):
+        return edges, agents
+    return None
 
 
 def _follower_problems(sc: Scenario, file: str, lines: Mapping[Loc, int]) -> list[Problem]:
@@ -478,7 +501,11 @@ def load_scenario(path: str | Path, overrides: Mapping[str, Any] | None = None) 
     try:
         scenario = Scenario.model_validate(data)
     except ValidationError as exc:
-        raise ScenarioError(_pydantic_problems(exc, file, lines, data)) from None
+        problems = _pydantic_problems(exc, file, lines, data)
+        graph = _raw_graph(data)
+        if graph is not None:
+            problems += [p for p in graph_problems(*graph, file, lines) if p not in problems]
+        raise ScenarioError(problems) from None
     problems = semantic_problems(scenario, file, lines)
     if problems:
         raise ScenarioError(problems)
