@@ -26,10 +26,16 @@ GRID = {"observer.trigger.delta_v": [0.05, 0.1, 0.2, 0.4], "observer.kappa2": [2
 
 
 def main() -> None:
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--stop", type=float, default=20.0, help="simulated time of each point (s)")
+    stop = parser.parse_args().stop
     build_all(ROOT)
     with tempfile.TemporaryDirectory() as tmp:
         text = (ROOT / "scenarios" / "paper_observer.yaml").read_text()
         scenario = Path(tmp) / "observer.yaml"
+        text = text.replace("stop: 20.0", f"stop: {stop}")
         scenario.write_text(text.replace("../fmus/", f"{ROOT / 'fmus'}/"))
         t0 = time.perf_counter()
         for p in expand(GRID):
@@ -40,7 +46,7 @@ def main() -> None:
         parallel = time.perf_counter() - t0
     assert result["failed"] == 0
     print(
-        f"8-point sweep of paper_observer (20 s each): serial {serial:.1f} s, "
+        f"8-point sweep of paper_observer ({stop:g} s each): serial {serial:.1f} s, "
         f"2 dask workers {parallel:.1f} s, speed-up {serial / parallel:.2f}x"
     )
 
