@@ -25,6 +25,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -76,16 +77,24 @@ def fmu_floor(stop: float, dt: float) -> float:
     return wall
 
 
-def paper_benchmark() -> dict[str, float]:
-    loaded = load_scenario(PAPER)
-    warm = Simulation(loaded, stop=0.5)  # JIT compilation happens here, outside the timing
+def timed_simulation(loaded: Any, warm_stop: float) -> tuple[float, int]:
+    """Wall time of a whole simulation after a short warm-up run (which loads or JIT-compiles
+    the kernels outside the timing), and the number of SimPy events it scheduled."""
+    warm = Simulation(loaded, stop=warm_stop)
     warm.run()
     warm.close()
     t0 = time.perf_counter()
     sim = Simulation(loaded)
     sim.run()
-    sim_wall = time.perf_counter() - t0
+    wall = time.perf_counter() - t0
+    events = int(next(sim.env._eid))  # SimPy's own event counter
     sim.close()
+    return wall, events
+
+
+def paper_benchmark() -> dict[str, float]:
+    loaded = load_scenario(PAPER)
+    sim_wall, _ = timed_simulation(loaded, 0.5)
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [sys.executable, "-m", "corpet_cosim.cli", "run", str(PAPER), "--quiet"]
         subprocess.run([*cmd, "--out", f"{tmp}/warm"], check=True, cwd=ROOT)  # fills the JIT cache
@@ -142,18 +151,9 @@ def _scaling_child(path: str) -> None:
     """Run one scaling point in this process and print its numbers as JSON."""
     import resource
 
-    loaded = load_scenario(path)
-    warm = Simulation(loaded, stop=0.01)
-    warm.run()
-    warm.close()
-    t0 = time.perf_counter()
-    sim = Simulation(loaded)
-    sim.run()
-    wall = time.perf_counter() - t0
-    events = sim.env._eid  # events scheduled by SimPy (its own counter)
-    sim.close()
+    wall, events = timed_simulation(load_scenario(path), 0.01)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(json.dumps({"wall_s": wall, "events": int(next(events)), "peak_mib": peak}))
+    print(json.dumps({"wall_s": wall, "events": events, "peak_mib": peak}))
 
 
 def scaling_benchmark(sizes: list[int], stop: float) -> list[dict[str, float]]:

@@ -39,6 +39,14 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(EXIT_BAD_INPUT)
 
 
+def _command(subparsers: Any, name: str, help: str, example: str) -> argparse.ArgumentParser:
+    """A subcommand whose --help ends with an example."""
+    parser: argparse.ArgumentParser = subparsers.add_parser(
+        name, help=help, epilog=f"example:\n{example}", formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    return parser
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(
         prog="corpet",
@@ -50,11 +58,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
-    run = sub.add_parser(
+    run = _command(
+        sub,
         "run",
-        help="run a scenario into a run folder",
-        epilog="example:\n  corpet run scenarios/paper_matched_delay.yaml --out runs/matched",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        "run a scenario into a run folder",
+        "  corpet run scenarios/paper_matched_delay.yaml --out runs/matched",
     )
     run.add_argument("scenario", type=Path)
     run.add_argument("--out", type=Path, required=True, help="run folder to write")
@@ -62,48 +70,38 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--quiet", action="store_true", help="no progress and no summary")
     run.add_argument("--no-figures", action="store_true", help="skip rendering figures")
 
-    check = sub.add_parser(
-        "check",
-        help="pre-flight of a scenario and its FMUs",
-        epilog="example:\n  corpet check scenarios/paper_observer.yaml",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+    check = _command(
+        sub, "check", "pre-flight of a scenario and its FMUs", "  corpet check scenarios/paper_observer.yaml"
     )
     check.add_argument("scenario", type=Path)
 
-    fmu = sub.add_parser(
+    fmu = _command(
+        sub,
         "fmu",
-        help="build or inspect plant FMUs",
-        epilog="examples:\n  corpet fmu build\n  corpet fmu info fmus/FirstOrderNonlinear.fmu",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        "build or inspect plant FMUs",
+        "  corpet fmu build\n  corpet fmu info fmus/FirstOrderNonlinear.fmu",
     )
     fsub = fmu.add_subparsers(dest="fmu_command", required=True, parser_class=_Parser)
-    build = fsub.add_parser(
-        "build",
-        help="build the project's FMUs from fmus/src",
-        epilog="example:\n  corpet fmu build --force",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    build = _command(fsub, "build", "build the project's FMUs from fmus/src", "  corpet fmu build --force")
     build.add_argument("--force", action="store_true", help="rebuild even when sources are unchanged")
     build.add_argument("--quiet", action="store_true")
-    info = fsub.add_parser(
+    info = _command(
+        fsub,
         "info",
-        help="variables, causality and capabilities of an FMU",
-        epilog="example:\n  corpet fmu info fmus/SecondOrderNonlinear.fmu --json",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        "variables, causality and capabilities of an FMU",
+        "  corpet fmu info fmus/SecondOrderNonlinear.fmu --json",
     )
     info.add_argument("fmu", type=Path)
     info.add_argument("--json", action="store_true", help="print JSON")
 
-    sweep = sub.add_parser(
+    sweep = _command(
+        sub,
         "sweep",
-        help="run a scenario over a parameter grid on dask.distributed",
-        epilog=(
-            "example:\n  corpet sweep scenarios/paper_observer.yaml \\\n"
-            "      --set observer.trigger.delta_v=0.05,0.1,0.2 --set observer.kappa2=2,3 \\\n"
-            "      --out runs/sweep --workers 2\n"
-            "A `sweep: {grid: {KEY: [V1, V2]}}` section in the scenario adds keys for larger grids."
-        ),
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        "run a scenario over a parameter grid on dask.distributed",
+        "  corpet sweep scenarios/paper_observer.yaml \\\n"
+        "      --set observer.trigger.delta_v=0.05,0.1,0.2 --set observer.kappa2=2,3 \\\n"
+        "      --out runs/sweep --workers 2\n"
+        "A `sweep: {grid: {KEY: [V1, V2]}}` section in the scenario adds keys for larger grids.",
     )
     sweep.add_argument("scenario", type=Path)
     sweep.add_argument("--set", action="append", default=[], metavar="KEY=V1,V2,...", help="a swept key")
@@ -113,11 +111,11 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--figures", action="store_true", help="render figures of every point")
     sweep.add_argument("--quiet", action="store_true")
 
-    report = sub.add_parser(
+    report = _command(
+        sub,
         "report",
-        help="re-render report.md and figures of a run folder",
-        epilog="example:\n  corpet report runs/paper_matched_delay",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        "re-render report.md and figures of a run folder",
+        "  corpet report runs/paper_matched_delay",
     )
     report.add_argument("run_dir", type=Path)
     return p
