@@ -172,3 +172,11 @@ def test_unwritable_cache_falls_back_to_memory(tmp_path, monkeypatch):
     hist = np.zeros(101)
     got = model.predict_history(np.array([1.0]), hist, 100, 100, 0.001, 0.001)[0]
     assert got == pytest.approx(math.exp(-0.1), abs=1e-12)
+
+
+def test_strict_feedback_plant():
+    """Appendix F strict-feedback form: X* and R from Lie derivatives along the exosystem."""
+    sim = simulate("strict_feedback")
+    assert [f.n for f in sim.followers.values()] == [2] * 4
+    for name, tail in tails(sim).items():
+        assert tail <= 5e-3, name

@@ -19,6 +19,7 @@ PAPER = [
     "paper_petm_b",
     "paper_complex_nonlinear",
     "second_order",
+    "strict_feedback",
 ]
 
 BASE = textwrap.dedent(

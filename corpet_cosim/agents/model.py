@@ -23,9 +23,8 @@ from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg import expm
 
-from corpet_cosim.agents.kernels import compile_rhs
+from corpet_cosim.agents.kernels import compile_rhs, expm_matrix
 from corpet_cosim.scenario import expressions
 
 Array = NDArray[np.float64]
@@ -87,8 +86,8 @@ class ControllerModel:
 
     def _reference_numeric(self, v: Array, S: Array, F: Array) -> tuple[Array, float]:
         h = _LIE_STEP
-        fwd = expm(S * h)
-        bwd = expm(-S * h)
+        fwd = expm_matrix(S * h)
+        bwd = expm_matrix(-S * h)
 
         def component(k: int, w: Array) -> float:
             # X*_{k+1}(w) (0-based k), recursively
