@@ -77,10 +77,10 @@ def render_all(run_dir: Path, report: dict[str, Any]) -> list[Path]:
     fig, axes = plt.subplots(nv, 1, figsize=(9.5, 2.4 * nv), sharex=True, squeeze=False)
     for k in range(nv):
         ax = axes[k, 0]
-        ax.plot(t, signals[f"v{k + 1}"], "k", lw=2.2, label=f"leader $v_{k + 1}$")
+        ax.plot(t, signals[f"v{k + 1}"], "k", lw=2.2, label=f"leader v{k + 1}")
         for a in agents:
-            ax.plot(t, signals[f"vhat{k + 1}_{a}"], lw=1, label=rf"$\hat v_{{{k + 1}}}$ {a}")
-        ax.set_ylabel(f"$v_{k + 1}$")
+            ax.plot(t, signals[f"vhat{k + 1}_{a}"], lw=1, label=f"v̂{k + 1} {a}")
+        ax.set_ylabel(f"v{k + 1}")
         ax.grid(alpha=0.3)
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7)
     axes[0, 0].set_title(f"{name}: leader state and distributed-observer estimates (cf. paper Fig. 3a)")
@@ -113,15 +113,15 @@ def render_all(run_dir: Path, report: dict[str, Any]) -> list[Path]:
 
     if agents:
         fig, (ax1, ax2, ax3) = plt.subplots(3, 1, figsize=(9.5, 7.5), sharex=True)
-        ax1.plot(t, signals["y0"], "k", lw=2.2, label="leader $y_0$")
+        ax1.plot(t, signals["y0"], "k", lw=2.2, label="leader y0")
         for a in agents:
-            ax1.plot(t, signals[f"y_{a}"], lw=1, label=f"$y$ {a}")
-            ax2.plot(t, signals[f"e_{a}"], lw=1, label=f"$e$ {a}")
+            ax1.plot(t, signals[f"y_{a}"], lw=1, label=f"y {a}")
+            ax2.plot(t, signals[f"e_{a}"], lw=1, label=f"e {a}")
             ax3.semilogy(t, np.maximum(np.abs(signals[f"e_{a}"]), 1e-12), lw=1, label=f"|e| {a}")
-        ax1.set_ylabel("output $y_i$")
+        ax1.set_ylabel("output y_i")
         ax1.set_title(f"{name}: outputs and regulation errors (cf. paper Figs. 4, 5, 7)")
-        ax2.set_ylabel("$e_i = y_i - y_0$")
-        ax3.set_ylabel("$|e_i|$ (log scale)")
+        ax2.set_ylabel("e_i = y_i − y0")
+        ax3.set_ylabel("|e_i| (log scale)")
         ax3.set_xlabel("time t (s)")
         for ax in (ax1, ax2, ax3):
             ax.grid(alpha=0.3)
