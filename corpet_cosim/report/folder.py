@@ -85,7 +85,7 @@ def render_markdown(report: dict[str, Any], warnings: list[str]) -> str:
             )
     lines += ["", "## Regulation (e_i = y_i − y0; tail: t ≥ stop/2)", ""]
     lines.append(
-        "| agent | max abs error | tail max abs error | IAE | settling time (|e| ≤ 0.02) "
+        "| agent | max abs error | tail max abs error | IAE | settling time (\\|e\\| ≤ 0.02) "
         "| observer tail ‖v̂−v‖ |"
     )
     lines.append("|---|---|---|---|---|---|")
