@@ -55,31 +55,37 @@ def run_scenario(
     error: BaseException | None = None
     interrupted = False
     sim: Simulation | None = None
-    with events_part.open("w", newline="") as ev_fh, signals_part.open("w", newline="") as sig_fh:
-        writer = csv.writer(sig_fh, lineterminator="\n")
-        stop_time = float(stop if stop is not None else loaded.scenario.time.stop)
+    try:
+        with events_part.open("w", newline="") as ev_fh, signals_part.open("w", newline="") as sig_fh:
+            writer = csv.writer(sig_fh, lineterminator="\n")
+            stop_time = float(stop if stop is not None else loaded.scenario.time.stop)
 
-        def on_progress(t: float) -> None:
-            if progress is not None:
-                progress(t, stop_time, PhasedTimeout.count)
+            def on_progress(t: float) -> None:
+                if progress is not None:
+                    progress(t, stop_time, PhasedTimeout.count)
 
-        try:
-            sim = Simulation(
-                loaded, stop=stop, events=EventLog(ev_fh), signals=writer.writerow, progress=on_progress
-            )
-            writer.writerow(sim.signal_header())
-            sim.run()
-            complete = True
-        except SimulationError as exc:
-            error = exc
-        except KeyboardInterrupt as exc:
-            interrupted = True
-            error = exc
-        finally:
-            ev_fh.flush()
-            sig_fh.flush()
-    events_part.replace(out / folder.EVENTS)
-    signals_part.replace(out / folder.SIGNALS)
+            try:
+                sim = Simulation(
+                    loaded, stop=stop, events=EventLog(ev_fh), signals=writer.writerow, progress=on_progress
+                )
+                writer.writerow(sim.signal_header())
+                sim.run()
+                complete = True
+            except SimulationError as exc:
+                error = exc
+            except KeyboardInterrupt as exc:
+                interrupted = True
+                error = exc
+            finally:
+                ev_fh.flush()
+                sig_fh.flush()
+    finally:  # whole rows only, however the run ended; nothing half-written is left
+        if sim is None:
+            events_part.unlink(missing_ok=True)
+            signals_part.unlink(missing_ok=True)
+        else:
+            events_part.replace(out / folder.EVENTS)
+            signals_part.replace(out / folder.SIGNALS)
     wall = time.perf_counter() - t0
     if sim is None:
         raise error if error is not None else RuntimeError("the simulation could not be built")

@@ -177,3 +177,24 @@ def test_stop_override_and_bad_output_folder(tmp_path, fmus):
     nowrite = corpet("run", str(scenario), "--out", str(blocker / "run"), "--quiet")
     assert nowrite.returncode == 2 and "Not a directory" in nowrite.stderr
     assert "Traceback" not in bad.stderr + nowrite.stderr
+
+
+def test_fmu_that_cannot_be_instantiated_exits_1_cleanly(tmp_path, fmus):
+    import zipfile
+
+    broken = tmp_path / "Broken.fmu"
+    with zipfile.ZipFile(fmus / "FirstOrderNonlinear.fmu") as zin, zipfile.ZipFile(broken, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                data = data.replace(b"{6f1c2a40-corpet-first-order-nonlinear-v1}", b"{another-guid}")
+            zout.writestr(item, data)
+    scenario = _short_scenario(
+        tmp_path, lambda s: s.replace(f"{ROOT / 'fmus'}/FirstOrderNonlinear.fmu", str(broken))
+    )
+    out = tmp_path / "out"
+    result = corpet("run", str(scenario), "--out", str(out), "--quiet")
+    assert result.returncode == 1
+    assert "agent f1, FMU Broken.fmu" in result.stderr and "could not be instantiated" in result.stderr
+    assert "Traceback" not in result.stderr
+    assert not list(out.glob("*.part"))

@@ -187,7 +187,11 @@ class Simulation:
         self.sensor_stats: dict[str, ChannelStats] = {}
         self.time = 0.0
         self.complete = False
-        self._build()
+        try:
+            self._build()
+        except BaseException:
+            self.close()  # free the plant instances made before the failure
+            raise
 
     # ------------------------------------------------------------------ build
     def _periodic_count(self, period: float, phase: float) -> int:
