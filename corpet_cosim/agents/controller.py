@@ -24,7 +24,6 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from corpet_cosim.agents.kernels import expm_apply
 from corpet_cosim.agents.model import ControllerModel
 
 Array = NDArray[np.float64]
@@ -78,17 +77,15 @@ class PredictorController:
         return float(self._hist[(self._head - self.count) % self._cap])
 
     def update(self, x: Array, S_hat: Array, v_hat: Array) -> float:
-        """Compute U_i(t) from the state (estimate) x at t and the observer's Ŝ_i, v̂_i."""
-        control = self.model.control
-        if control is not None:  # chain of integrators: the whole update is compiled
-            params = self._params
-            params[0] = self._head
-            U, P1 = control(x, self._hist, params, S_hat, v_hat, self.F, self.K)
-            return self._store(float(U), P1)
-        P1 = self.predict(x)
-        v_p = expm_apply(S_hat * self.D_hat, v_hat) if self.D_hat > 0 else v_hat
-        X_ref, R = self.model.reference(v_p, S_hat, self.F)
-        return self._store(float(self.K @ (P1 - X_ref)) + R, P1)
+        """Compute U_i(t) from the state (estimate) x at t and the observer's Ŝ_i, v̂_i.
+
+        One compiled call (``agents.kernels``): the prediction P(1), v_p = expm(Ŝ D̂) v̂,
+        the reference X*(v_p) and feed-forward R(v_p, Ŝ), and U = K (P(1) − X*) + R.
+        """
+        params = self._params
+        params[0] = self._head
+        U, P1 = self.model.control(x, self._hist, params, S_hat, v_hat, self.F, self.K)
+        return self._store(float(U), P1)
 
     def _store(self, U: float, P1: Array) -> float:
         self._hist[self._head] = U

@@ -273,7 +273,7 @@ _SCALAR_STEP = {
 #: midpoint rule (order 2, two evaluations of f), rk4 the classical Runge-Kutta method.
 SCHEMES = ("rk2", "rk4")
 
-_CONTROL_CHAIN = """
+_CONTROL = """
 def _control(x0, hist, params, S, v, F, K):
     # params = (head, count, first, dt, D_hat): one array instead of five arguments
     head = int(params[0])
@@ -283,23 +283,8 @@ def _control(x0, hist, params, S, v, F, K):
         vp = expm_apply(S * D_hat, v)
     else:
         vp = v.copy()
-    n = x0.shape[0]
-    nv = v.shape[0]
-    X = np.empty(n)
-    w = vp.copy()
-    w2 = np.empty(nv)
-    for k in range(n):
-        acc = 0.0
-        for j in range(nv):
-            acc += F[j] * w[j]
-        X[k] = acc
-        _matvec(S, w, w2)
-        w[:] = w2
-    acc = 0.0
-    for j in range(nv):
-        acc += F[j] * w[j]
-    U = acc - _fn(X)
-    for k in range(n):
+    X, U = _reference(vp, S, F)
+    for k in range(x0.shape[0]):
         U += K[k] * (P1[k] - X[k])
     return U, P1
 """
@@ -312,17 +297,19 @@ import math as _m
 import numpy as np
 from numba import njit
 
-from corpet_cosim.agents.kernels import _matvec, _sat, _sign, expm_apply
+from corpet_cosim.agents.kernels import _matvec, _sat, _sign, expm_apply, expm_matrix
 """
 
 
 def _module_source(parts: list[str]) -> str:
     """A module of the generated functions, each JIT-compiled with numba's disk cache."""
-    body = []
+    lines = []
     for part in parts:
-        text = part.strip("\n")
-        body.append("\n\n@njit(cache=True)\n" + text + "\n")
-    return _HEADER + "".join(body)
+        for line in part.strip("\n").split("\n"):
+            if line.startswith("def "):  # every top-level function is compiled
+                lines += ["", "", "@njit(cache=True)"]
+            lines.append(line)
+    return _HEADER + "\n".join(lines) + "\n"
 
 
 def cache_dir() -> Path | None:
@@ -374,8 +361,8 @@ def _load_module(source: str) -> dict[str, Any]:
 
 
 def compile_rhs(
-    source: str, scalar_source: str | None = None, fn_source: str | None = None, scheme: str = "rk4"
-) -> tuple[Callable[..., None], Callable[..., np.ndarray], Callable[..., tuple[float, np.ndarray]] | None]:
+    source: str, scalar_source: str | None, reference_source: str, scheme: str = "rk4"
+) -> tuple[Callable[..., None], Callable[..., np.ndarray], Callable[..., tuple[float, np.ndarray]]]:
     """JIT-compile a generated ``_rhs(x, u, out)`` (made by ``agents.model`` from checked
     trees) and the predictor over the stored input history specialised to it.
 
@@ -383,14 +370,14 @@ def compile_rhs(
     ``hist`` is a ring buffer whose newest sample sits at ``head - 1``; the ``count`` newest
     samples are used, oldest first, the oldest for ``first`` seconds and the others for
     ``dt`` (the zero-order hold of a digital controller). For a scalar model,
-    ``scalar_source`` defines ``_rhs1(x, u) -> float`` and the loop runs on floats. For a
-    chain of integrators ``fn_source`` defines ``_fn(x)`` = f_n(x) and a whole control
-    update (``agents.controller``) is compiled too. The functions are cached per source
+    ``scalar_source`` defines ``_rhs1(x, u) -> float`` and the loop runs on floats.
+    ``reference_source`` defines ``_reference(v, S, F) -> (X*, R)`` (``agents.model``), and
+    with it a whole control update (``agents.controller``) is compiled. The functions are cached per source
     within the process, and their machine code on disk (see :func:`cache_dir`).
     """
     if scheme not in SCHEMES:
         raise ValueError(f"unknown predictor scheme {scheme!r}; use one of {SCHEMES}")
-    key = source + (scalar_source or "") + (fn_source or "") + scheme
+    key = source + (scalar_source or "") + reference_source + scheme
     triple = _RHS_CACHE.get(key)
     if triple is None:
         parts = [source]
@@ -407,9 +394,8 @@ def compile_rhs(
                     "{step}", _VECTOR_STEP[scheme].strip("\n")
                 )
             )
-        if fn_source is not None:
-            parts += [fn_source, _CONTROL_CHAIN]
+        parts += [reference_source, _CONTROL]
         namespace = _load_module(_module_source(parts))
-        triple = (namespace["_rhs"], namespace["_predict"], namespace.get("_control"))
+        triple = (namespace["_rhs"], namespace["_predict"], namespace["_control"])
         _RHS_CACHE[key] = triple
     return triple

@@ -48,14 +48,68 @@ class ControllerModel:
         if n == 1:
             f1 = self.f[0]
             scalar = f"def _rhs1(_a0, u):\n    return {f1.body if f1 is not None else '0.0'} + u\n"
-        fn = None
-        if self.chain:
-            fl = self.f[-1]
-            fn = "def _fn(x):\n" + "".join(f"    _a{k} = x[{k}]\n" for k in range(n))
-            fn += f"    return {fl.body if fl is not None else '0.0'}\n"
         self.rhs, self.predict_history, self.control = compile_rhs(
-            self._rhs_source(names), scalar, fn, scheme
+            self._rhs_source(names), scalar, self._reference_source(), scheme
         )
+
+    def _f_source(self, k: int) -> str:
+        """``_f{k+1}(x)``: f_{k+1} of the state vector x (0.0 where no f is given)."""
+        fk = self.f[k]
+        lines = [f"def _f{k + 1}(x):"] + [f"    _a{j} = x[{j}]" for j in range(self.n)]
+        lines.append(f"    return {fk.body if fk is not None else '0.0'}")
+        return "\n".join(lines) + "\n"
+
+    def _reference_source(self) -> str:
+        """``_reference(v, S, F) -> (X*, R)`` compiled from the model (see the module doc):
+        exact powers of S for a chain of integrators, else the Lie-derivative recursion
+        unrolled into one function per state, g_1 .. g_n, with central differences along
+        the exact flow expm(±S h) v."""
+        n = self.n
+        parts = [self._f_source(k) for k in range(n)]
+        if self.chain:
+            parts.append(
+                f"""def _reference(v, S, F):
+    nv = v.shape[0]
+    X = np.empty({n})
+    w = v.copy()
+    w2 = np.empty(nv)
+    for k in range({n}):
+        X[k] = np.dot(F, w)
+        _matvec(S, w, w2)
+        w[:] = w2
+    return X, np.dot(F, w) - _f{n}(X)
+"""
+            )
+            return "\n".join(parts)
+        parts.append("def _g1(w, F, fwd, bwd):\n    return np.dot(F, w)\n")
+        for k in range(1, n):
+            prev = "".join(f"    x[{j}] = _g{j + 1}(w, F, fwd, bwd)\n" for j in range(k))
+            parts.append(
+                f"""def _g{k + 1}(w, F, fwd, bwd):
+    a = np.empty(w.shape[0])
+    b = np.empty(w.shape[0])
+    _matvec(fwd, w, a)
+    _matvec(bwd, w, b)
+    lie = (_g{k}(a, F, fwd, bwd) - _g{k}(b, F, fwd, bwd)) / {2 * _LIE_STEP!r}
+    x = np.zeros({n})
+{prev}    return lie - _f{k}(x)
+"""
+            )
+        rows = "".join(f"    X[{k}] = _g{k + 1}(v, F, fwd, bwd)\n" for k in range(n))
+        parts.append(
+            f"""def _reference(v, S, F):
+    fwd = expm_matrix(S * {_LIE_STEP!r})
+    bwd = expm_matrix(-S * {_LIE_STEP!r})
+    X = np.empty({n})
+{rows}    a = np.empty(v.shape[0])
+    b = np.empty(v.shape[0])
+    _matvec(fwd, v, a)
+    _matvec(bwd, v, b)
+    lie = (_g{n}(a, F, fwd, bwd) - _g{n}(b, F, fwd, bwd)) / {2 * _LIE_STEP!r}
+    return X, lie - _f{n}(X)
+"""
+        )
+        return "\n".join(parts)
 
     def _rhs_source(self, names: Sequence[str]) -> str:
         lines = ["def _rhs(x, u, out):"]
