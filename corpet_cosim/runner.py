@@ -51,7 +51,6 @@ def run_scenario(
     signals_part = out / (folder.SIGNALS + ".part")
     t0 = time.perf_counter()
     PhasedTimeout.count = 0
-    complete = False
     error: BaseException | None = None
     interrupted = False
     sim: Simulation | None = None
@@ -70,7 +69,6 @@ def run_scenario(
                 )
                 writer.writerow(sim.signal_header())
                 sim.run()
-                complete = True
             except SimulationError as exc:
                 error = exc
             except KeyboardInterrupt as exc:
@@ -92,7 +90,7 @@ def run_scenario(
     message = None
     if error is not None:
         message = "interrupted" if interrupted else str(error)
-    report = build_report(sim, complete=complete, wall_time_s=wall, error=message)
+    report = build_report(sim, complete=sim.complete, wall_time_s=wall, error=message)
     report["preflight"] = {"warnings": checks.warnings, **checks.facts}
     sim.close()
     folder.write_json(out / folder.REPORT_JSON, report)

@@ -46,7 +46,7 @@ def test_vector_predictor_matches_scalar():
         a = scalar.predict_history(np.array([0.4]), hist, 150, 150, 0.001, 0.001)
         from corpet_cosim.agents.kernels import compile_rhs
 
-        _, vector_predict, _ = compile_rhs(
+        _, vector_predict, _, _ = compile_rhs(
             scalar._rhs_source(("x",)), None, scalar._reference_source(), scheme
         )
         b = vector_predict(np.array([0.4]), hist, 150, 150, 0.001, 0.001)

@@ -52,7 +52,6 @@ class PredictorController:
         self._hist = np.zeros(self._cap)  # U(t) = 0 for t < 0
         self._head = 0
         self._params = np.array([0.0, self.count, self.first, self.dt, self.D_hat])
-        self.last_prediction: Array = np.zeros(model.n)
         self.last_output = 0.0
 
     def predict(self, x0: Array) -> Array:
@@ -84,12 +83,9 @@ class PredictorController:
         """
         params = self._params
         params[0] = self._head
-        U, P1 = self.model.control(x, self._hist, params, S_hat, v_hat, self.F, self.K)
-        return self._store(float(U), P1)
-
-    def _store(self, U: float, P1: Array) -> float:
+        U, _ = self.model.control(x, self._hist, params, S_hat, v_hat, self.F, self.K)
+        U = float(U)
         self._hist[self._head] = U
         self._head = (self._head + 1) % self._cap
-        self.last_prediction = P1
         self.last_output = U
         return U

@@ -362,7 +362,7 @@ def _load_module(source: str) -> dict[str, Any]:
 
 def compile_rhs(
     source: str, scalar_source: str | None, reference_source: str, scheme: str = "rk4"
-) -> tuple[Callable[..., None], Callable[..., np.ndarray], Callable[..., tuple[float, np.ndarray]]]:
+) -> tuple[Callable[..., Any], ...]:
     """JIT-compile a generated ``_rhs(x, u, out)`` (made by ``agents.model`` from checked
     trees) and the predictor over the stored input history specialised to it.
 
@@ -378,8 +378,8 @@ def compile_rhs(
     if scheme not in SCHEMES:
         raise ValueError(f"unknown predictor scheme {scheme!r}; use one of {SCHEMES}")
     key = source + (scalar_source or "") + reference_source + scheme
-    triple = _RHS_CACHE.get(key)
-    if triple is None:
+    compiled = _RHS_CACHE.get(key)
+    if compiled is None:
         parts = [source]
         if scalar_source is not None:
             parts += [
@@ -396,6 +396,6 @@ def compile_rhs(
             )
         parts += [reference_source, _CONTROL]
         namespace = _load_module(_module_source(parts))
-        triple = (namespace["_rhs"], namespace["_predict"], namespace["_control"])
-        _RHS_CACHE[key] = triple
-    return triple
+        compiled = tuple(namespace[k] for k in ("_rhs", "_predict", "_control", "_reference"))
+        _RHS_CACHE[key] = compiled
+    return compiled

@@ -24,7 +24,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from corpet_cosim.agents.kernels import compile_rhs, expm_matrix
+from corpet_cosim.agents.kernels import compile_rhs
 from corpet_cosim.scenario import expressions
 
 Array = NDArray[np.float64]
@@ -48,7 +48,7 @@ class ControllerModel:
         if n == 1:
             f1 = self.f[0]
             scalar = f"def _rhs1(_a0, u):\n    return {f1.body if f1 is not None else '0.0'} + u\n"
-        self.rhs, self.predict_history, self.control = compile_rhs(
+        self.rhs, self.predict_history, self.control, self._reference = compile_rhs(
             self._rhs_source(names), scalar, self._reference_source(), scheme
         )
 
@@ -127,33 +127,9 @@ class ControllerModel:
         return 0.0 if fk is None else float(fk.func(*x[: self.n]))
 
     def reference(self, v: Array, S: Array, F: Array) -> tuple[Array, float]:
-        """(X*(v), R(v, S)): the reference state and the feed-forward input."""
-        n = self.n
-        if self.chain:
-            X = np.empty(n)
-            w = v.copy()
-            for k in range(n):
-                X[k] = F @ w
-                w = S @ w
-            return X, float(F @ w) - self.f_value(n - 1, X)
-        return self._reference_numeric(v, S, F)
-
-    def _reference_numeric(self, v: Array, S: Array, F: Array) -> tuple[Array, float]:
-        h = _LIE_STEP
-        fwd = expm_matrix(S * h)
-        bwd = expm_matrix(-S * h)
-
-        def component(k: int, w: Array) -> float:
-            # X*_{k+1}(w) (0-based k), recursively
-            if k == 0:
-                return float(F @ w)
-            lie = (component(k - 1, fwd @ w) - component(k - 1, bwd @ w)) / (2 * h)
-            prev = np.array([component(j, w) for j in range(k)])
-            return lie - self.f_value(k - 1, np.pad(prev, (0, self.n - k)))
-
-        X = np.array([component(k, v) for k in range(self.n)])
-        lie_n = (component(self.n - 1, fwd @ v) - component(self.n - 1, bwd @ v)) / (2 * h)
-        return X, lie_n - self.f_value(self.n - 1, X)
+        """(X*(v), R(v, S)): the reference state and the feed-forward input (compiled)."""
+        X, R = self._reference(v, S, F)
+        return X, float(R)
 
     def derivative_bound(self, span: float, samples: int = 401) -> float:
         """ℓ ≈ sup |∂f_n/∂x_1| over |x_1| ≤ span (scalar case: sup |f'|), for the gain check."""

@@ -147,7 +147,6 @@ class Channel:
     phase_ticks: int
     link: LinkModel
     weight: float
-    period: float = 0.0
     ref: Broadcast | None = None
     #: the sender's extrapolation v̄(τ, t̄) of ``ref`` at the latest sampling instant τ
     ref_value: Array = field(default_factory=lambda: np.zeros(0))
@@ -233,7 +232,6 @@ class Simulation:
                     self.tb.ticks(edge.phase),
                     LinkModel(self._impairments(edge), sc.network.seed, k),
                     edge.weight,
-                    edge.period,
                 )
             )
         for name, cfg in sc.followers.agents.items():
@@ -374,32 +372,34 @@ class Simulation:
             fires = True
         else:
             # v̄(τ, t̄) advanced by one sampling period with the cached exact propagator
-            ch.ref_value = ref.propagator(ch.period) @ ch.ref_value
+            ch.ref_value = ref.propagator(ch.stats.period) @ ch.ref_value
             fires = self.trigger.fires(t, S_now, ref.S_hat, v_now, ch.ref_value)
         if not fires:
             return
         msg = Broadcast(S_now.copy(), v_now.copy(), t)
-        delivered, latency = ch.link.draw()
-        ch.stats.record(t, delivered)
-        self.events.write(t, KIND_OBSERVER, ch.sender, ch.receiver, DELIVERED if delivered else DROPPED)
-        if delivered or not self.ack:
+        arrival = self._transmit(ch.link, ch.stats, KIND_OBSERVER, ch.sender, ch.receiver, tick)
+        if arrival is not None or not self.ack:
             ch.ref = msg
             ch.ref_value = msg.v_hat.copy()
-        if delivered:
-            self._schedule_delivery(ch, msg, tick + self.tb.ticks(latency))
+        if arrival is not None and arrival < self.stop_ticks:
+            receiver = self.followers[ch.receiver].observer
+            sender = ch.sender
 
-    def _schedule_delivery(self, ch: Channel, msg: Broadcast, tick: int) -> None:
-        if tick >= self.stop_ticks:
-            return
-        ev = self._at(tick, Phase.DELIVER)
-        receiver = self.followers[ch.receiver].observer
-        sender = ch.sender
+            def deliver(_: Event) -> None:
+                receiver.advance_to(self.tb.seconds(arrival))
+                receiver.receive(sender, msg)
 
-        def deliver(_: Event) -> None:
-            receiver.advance_to(self.tb.seconds(tick))
-            receiver.receive(sender, msg)
+            self._at(arrival, Phase.DELIVER).callbacks.append(deliver)
 
-        ev.callbacks.append(deliver)
+    def _transmit(
+        self, link: LinkModel, stats: ChannelStats, kind: str, sender: str, receiver: str, tick: int
+    ) -> int | None:
+        """One transmission: draw its fate, count and log it; the arrival tick, or None if dropped."""
+        t = self.tb.seconds(tick)
+        delivered, latency = link.draw()
+        stats.record(t, delivered)
+        self.events.write(t, kind, sender, receiver, DELIVERED if delivered else DROPPED)
+        return tick + self.tb.ticks(latency) if delivered else None
 
     def _self_sampler(self, name: str, period: float) -> Callable[[int], None]:
         """The self channel i → i: i's own last broadcast, triggered by the same rule."""
@@ -443,16 +443,11 @@ class Simulation:
             filt.sample()
             if not trig.fires(t, phi, f.sensor_ref):
                 return
-            delivered, latency = link.draw()
-            stats.record(t, delivered)
-            self.events.write(t, KIND_SENSOR, name, name, DELIVERED if delivered else DROPPED)
-            if delivered or not self.ack:
+            arrival = self._transmit(link, stats, KIND_SENSOR, name, name, tick)
+            if arrival is not None or not self.ack:
                 f.sensor_ref = phi
-            if delivered:
-                at = tick + self.tb.ticks(latency)
-                if at < self.stop_ticks:
-                    ev = self._at(at, Phase.DELIVER)
-                    ev.callbacks.append(lambda _e, value=phi: filt.deliver(value))
+            if arrival is not None and arrival < self.stop_ticks:
+                self._at(arrival, Phase.DELIVER).callbacks.append(lambda _e, value=phi: filt.deliver(value))
 
         return sample
 
