@@ -118,7 +118,6 @@ def rerender(run_dir: str | Path) -> dict[str, Any]:
     except json.JSONDecodeError as exc:
         raise ScenarioError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno})") from exc
     warnings = report.get("preflight", {}).get("warnings", [])
-    folder.write_json(path, report)
     folder.atomic_write(out / folder.REPORT_MD, folder.render_markdown(report, warnings))
     render_all(out, report)
     return report
