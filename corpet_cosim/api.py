@@ -144,6 +144,7 @@ class Simulation(engine.Simulation):
         progress: Callable[[float], None] | None = None,
         interrupt: Interrupt | None = None,
         plants: PlantFactory | None = None,
+        compiled_control: bool = True,
     ) -> None:
         self._t0 = time.perf_counter()
         self.checks: Preflight = preflight(loaded, fmus=plants is None)
@@ -156,6 +157,7 @@ class Simulation(engine.Simulation):
             progress=progress,
             interrupt=interrupt,
             plants=fmu_plant if plants is None else plants,
+            compiled_control=compiled_control,
         )
 
     def __enter__(self) -> Simulation:

@@ -82,4 +82,6 @@ def test_report_names_each_plants_path(paper):
     sim.run()
     report = build_report(sim, wall_time_s=0.0)
     sim.close()
-    assert report["plants"] == {name: {"path": "direct"} for name in ("f1", "f2", "f3", "f4")}
+    assert report["plants"] == {
+        name: {"path": "direct", "control": "compiled"} for name in ("f1", "f2", "f3", "f4")
+    }

@@ -10,7 +10,12 @@ One generated module per model (and predictor scheme) holds, each compiled with 
   Appendix F (``agents/control_model.py``), exact: powers of S for a chain of integrators,
   SymPy's derivatives of f_1 .. f_{n−1} for a strict-feedback model (``agents/symbolic.py``);
 - ``_control``: a whole control update U = K (P(1) − X*(v_p)) + R(v_p, Ŝ);
-- for a scalar model, ``_filter_step``: one RK4 step of the PETM-B filter (eq. (23)).
+- for a scalar model, ``_filter_step``: one RK4 step of the PETM-B filter (eq. (23));
+- ``_batch``: a follower's run of consecutive control instants with nothing else in
+  between (docs/engine.md, "Compiled control"): its observer steps, the plant FMU's
+  ``fmi2SetReal``/``fmi2DoStep``/``fmi2GetReal`` called through their C addresses, the
+  control law, the actuator delay line and the metrics — the same operations in the same
+  order as the engine's Python path (``engine/simulation.py``, ``_control_step``).
 
 ``kernels.compile_model`` caches the module on disk; SymPy is imported only here, and
 only for a strict-feedback model whose module is not cached yet.
@@ -36,7 +41,9 @@ import math as _m
 import numpy as np
 from numba import njit
 
-from corpet_cosim.agents.kernels import _matvec, _sat, _sign, expm_apply
+from corpet_cosim.agents.kernels import _matvec, _sat, _sign, expm_apply, observer_steps
+from corpet_cosim.fmu.ccall import fmi2_do_step, fmi2_reals
+from corpet_cosim.network.compiled import estimate_errors
 """
 
 # ------------------------------------------------------------------ the model itself
@@ -215,6 +222,139 @@ def _filter_step(x_hat, h, v, S, F, u_delayed, innovation):
 """
 
 
+# ------------------------------------------------------------------ compiled control instants
+
+# status codes of _batch (engine/compiled_control.py turns them into the Python path's errors)
+BATCH = """
+def _batch(ts, y0s, V, dist, values, half0, full0, half1, full1, signs, S_hat, dS, v_hat, ofl,
+           x, hist, params, F, K, ring_t, ring_v, ring_s, S, met, snap,
+           addr, in_val, out_val, pst, track_i, track_t, ipar, fpar, status):
+    # addr = (component, input refs, input values, output refs, output values, fmi2SetReal,
+    # fmi2DoStep, fmi2GetReal) as addresses; ofl = (observer time, max_step, kappa2);
+    # ipar = (first tick, period, D ticks, n_in, n_out, tracker slot, instants, with a
+    # disturbance: dist[k] its value at instant k, input 1);
+    # fpar = (divergence limit, dt, tail start, u applied, last output, settling band);
+    # pst = (plant time, inputs dirty); met: the metrics (NaN: none yet)
+    tick0 = ipar[0]
+    period = ipar[1]
+    delay = ipar[2]
+    n_in = ipar[3]
+    n_out = ipar[4]
+    slot = ipar[5]
+    limit = fpar[0]
+    dt = fpar[1]
+    tail = fpar[2]
+    cap = hist.shape[0]
+    rcap = ring_t.shape[0]
+    n = x.shape[0]
+    for k in range(ipar[6]):
+        status[1] = k
+        t = ts[k]
+        tick = tick0 + k * period
+        span = t - ofl[0]
+        if span > 0.0:
+            steps = max(1, int(math.ceil(span / ofl[1] - 1e-9)))
+            hk = span / steps
+            kap = ofl[2]
+            if k == 0:
+                S_hat, v_hat = observer_steps(values, half0, full0, signs, S_hat, dS, v_hat, kap, hk, steps)
+            else:
+                S_hat, v_hat = observer_steps(values, half1, full1, signs, S_hat, dS, v_hat, kap, hk, steps)
+            ofl[0] = t
+        h = t - pst[0]
+        if h < -1e-12:
+            status[0] = 1
+            return S_hat, v_hat
+        if slot >= 0:
+            track_i[0] = slot
+            track_t[0] = pst[0]
+        if pst[1] != 0.0:
+            st = fmi2_reals(addr[5], addr[0], addr[1], n_in, addr[2])
+            if st > 1:
+                status[0] = 2
+                status[2] = st
+                return S_hat, v_hat
+            pst[1] = 0.0
+        if h > 0.0:
+            st = fmi2_do_step(addr[6], addr[0], pst[0], h, np.int32(1))
+            if st > 1:
+                status[0] = 3
+                status[2] = st
+                return S_hat, v_hat
+            pst[0] = t
+            st = fmi2_reals(addr[7], addr[0], addr[3], n_out, addr[4])
+            if st > 1:
+                status[0] = 4
+                status[2] = st
+                return S_hat, v_hat
+            for j in range(n_out):
+                if not math.isfinite(out_val[j]):
+                    status[0] = 5
+                    status[2] = j
+                    return S_hat, v_hat
+        if slot >= 0:
+            track_i[0] = -1
+        for j in range(n):
+            x[j] = out_val[j]
+        y = x[0]
+        if abs(y) > limit:
+            status[0] = 6
+            return S_hat, v_hat
+        U, _ = _control(x, hist, params, S_hat, v_hat, F, K)
+        head = int(params[0])
+        hist[head] = U
+        params[0] = (head + 1) % cap
+        fpar[4] = U
+        if not math.isfinite(U):
+            status[0] = 7
+            return S_hat, v_hat
+        # the actuator delay line: U released delay ticks later (network/delayline.py)
+        end = ring_s[0] + ring_s[1]
+        if end >= rcap:
+            end -= rcap
+        ring_t[end] = tick + delay
+        ring_v[end] = U
+        ring_s[1] += 1
+        if tick >= delay:
+            while ring_s[1] > 0 and ring_t[ring_s[0]] <= tick:
+                fpar[3] = ring_v[ring_s[0]]
+                ring_s[0] += 1
+                if ring_s[0] == rcap:
+                    ring_s[0] = 0
+                ring_s[1] -= 1
+            in_val[0] = fpar[3]
+            pst[1] = 1.0
+        if ipar[7] != 0:
+            in_val[1] = dist[k]
+            pst[1] = 1.0
+        # the metrics (engine/metrics.py, Metrics.add and add_observer)
+        e = y - y0s[k]
+        a = abs(e)
+        met[0] = max(met[0], a)
+        if t >= tail:
+            met[9] += 1.0
+            if math.isnan(met[1]) or a > met[1]:
+                met[1] = a
+        met[2] += a * dt
+        met[3] += a * a * dt
+        if a > fpar[5]:
+            met[5] = math.nan
+        elif math.isnan(met[5]):
+            met[5] = t
+        met[4] = e
+        met[8] += 1.0
+        if t >= tail:
+            ev, eS = estimate_errors(S_hat, S, v_hat, V[k])
+            if math.isnan(met[6]) or ev > met[6]:
+                met[6] = ev
+            if math.isnan(met[7]) or eS > met[7]:
+                met[7] = eS
+        for j in range(met.shape[0]):
+            snap[k, j] = met[j]
+    return S_hat, v_hat
+"""
+
+
 def _unpack(n: int) -> str:
     return "\n".join(f"    _a{j} = x[{j}]" for j in range(n))
 
@@ -322,4 +462,5 @@ def generate(model: ControllerModel, scheme: str) -> str:
     parts += [reference_part(model), CONTROL]
     if model.n == 1:
         parts.append(FILTER_STEP)
+    parts.append(BATCH)
     return module_source(parts, model.summary(scheme))

@@ -220,10 +220,19 @@ class CompiledModel:
     reference: Callable[..., Any]
     filter_step: Callable[..., Any] | None
     source: str
+    #: ``_batch``: a follower's run of control instants (``engine/compiled_control.py``)
+    batch: Callable[..., Any] | None = None
 
 
 _COMPILED: dict[str, CompiledModel] = {}
-_GENERATORS = ("kernels.py", "codegen.py", "symbolic.py")
+#: the sources a generated module depends on (relative to the package)
+_GENERATORS = (
+    "agents/kernels.py",
+    "agents/codegen.py",
+    "agents/symbolic.py",
+    "network/compiled.py",
+    "fmu/ccall.py",
+)
 
 
 def _sympy_version() -> str:
@@ -240,7 +249,7 @@ def model_key(model: ControllerModel, scheme: str) -> str:
     stamp.update(f"{model.n}|{model.form}|{scheme}|".encode())
     for fk in model.f:
         stamp.update(b"\0" + (fk.body.encode() if fk is not None else b"-"))
-    here = Path(__file__).parent
+    here = Path(__file__).parents[1]
     for name in _GENERATORS:
         stamp.update((here / name).read_bytes())
     versions = (numba.__version__, sys.version, _sympy_version())
@@ -313,6 +322,7 @@ def compile_model(model: ControllerModel, scheme: str) -> CompiledModel:
             reference=namespace["_reference"],
             filter_step=namespace.get("_filter_step"),
             source=source,
+            batch=namespace.get("_batch"),
         )
         _COMPILED[name] = compiled
     return compiled

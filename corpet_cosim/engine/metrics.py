@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 #: |e_i| band for the settling time in the report.
 SETTLE_BAND = 0.02
 
@@ -53,3 +55,57 @@ class Metrics:
             self.observer_tail_v = err_v
         if self.observer_tail_S is None or err_S > self.observer_tail_S:
             self.observer_tail_S = err_S
+
+
+#: the accumulators of :class:`Metrics` in the order of :class:`ArrayMetrics`'s array
+FIELDS = (
+    "max_abs_error",
+    "tail_max_abs_error",
+    "iae",
+    "ise",
+    "last_error",
+    "settle_candidate",
+    "observer_tail_v",
+    "observer_tail_S",
+    "samples",
+    "tail_samples",
+)
+_COUNTS = frozenset({"samples", "tail_samples"})
+
+
+def _field(k: int, name: str) -> property:
+    if name in _COUNTS:
+
+        def get_count(self: ArrayMetrics) -> int:
+            return int(self.values[k])
+
+        def set_count(self: ArrayMetrics, value: int) -> None:
+            self.values[k] = value
+
+        return property(get_count, set_count)
+
+    def get(self: ArrayMetrics) -> float | None:
+        value = float(self.values[k])
+        return None if math.isnan(value) else value
+
+    def put(self: ArrayMetrics, value: float | None) -> None:
+        self.values[k] = math.nan if value is None else value
+
+    return property(get, put)
+
+
+class ArrayMetrics(Metrics):
+    """:class:`Metrics` kept in one float array, ``values`` (NaN for ``None``, in the order
+    of :data:`FIELDS`), which compiled control (``engine/compiled_control.py``) updates in
+    place; reads and :meth:`add` are those of :class:`Metrics`."""
+
+    def __init__(self, tail_start: float) -> None:  # not the dataclass's __init__
+        self.tail_start = tail_start
+        self.values = np.zeros(len(FIELDS))
+        template = Metrics(tail_start)
+        for name in FIELDS:
+            setattr(self, name, getattr(template, name))
+
+
+for _k, _name in enumerate(FIELDS):
+    setattr(ArrayMetrics, _name, _field(_k, _name))

@@ -34,8 +34,9 @@ from numpy.typing import NDArray
 from simpy.events import Event
 
 from corpet_cosim.agents.kernels import expm_apply
-from corpet_cosim.engine import build
+from corpet_cosim.engine import build, compiled_control
 from corpet_cosim.engine.build import Follower
+from corpet_cosim.engine.compiled_control import CompiledGroup
 from corpet_cosim.engine.recorder import Recorder
 from corpet_cosim.engine.timebase import Phase, Scheduler, TimeBase
 from corpet_cosim.errors import CorpetError, SimulationError
@@ -88,8 +89,13 @@ class Simulation:
         progress: Callable[[float], None] | None = None,
         interrupt: Interrupt | None = None,
         plants: build.PlantFactory = build.fmu_plant,
+        compiled_control: bool = True,
     ) -> None:
         self.loaded = loaded
+        #: run control groups that allow it compiled (``engine/compiled_control.py``)
+        self.compiled_control = compiled_control
+        #: per follower: "compiled" or why its control instants run in Python
+        self.control_paths: dict[str, str] = {}
         self._plants = plants
         sc = loaded.scenario
         self.sc = sc
@@ -218,7 +224,8 @@ class Simulation:
         for name in self.sc.agent_names:
             groups.setdefault(self._clock_key(name), []).append(name)
         for key, names in groups.items():
-            env.process(self._control_process(names, self.clocks[names[0]] if key is not None else None))
+            clock = self.clocks[names[0]] if key is not None else None
+            env.process(self._control_process(names, clock, self._compiled_group(names, clock)))
         if self.recorder is not None or self._progress is not None:  # else its events carry nothing
             env.process(self._record_process())
 
@@ -311,18 +318,28 @@ class Simulation:
                 ch.sample(tick, local)
 
     def _control_process(
-        self, names: list[str], clock: LocalClock | None = None
+        self, names: list[str], clock: LocalClock | None = None, group: CompiledGroup | None = None
     ) -> Generator[Event, Any, None]:
         """The controllers' common clock: every ``control_period``, each follower in
         scenario order reads its plant, updates its observer and computes U_i(t). One
         process for all of them (they sample at the same instants) saves N − 1 events
         per instant; the order within the CONTROL phase is the same as with one each.
-        Followers on a clock of their own (``network.clocks``) have a process of their own."""
+        Followers on a clock of their own (``network.clocks``) have a process of their own.
+        With a compiled ``group``, each wake-up runs every instant up to the next other
+        event in one compiled call per follower (``engine/compiled_control.py``)."""
         followers = [self.followers[n] for n in names]
         limits = [self.sc.followers.agents[n].divergence_limit for n in names]
         period = self.tb.ticks(self.sc.time.control_period)
         dt = self.sc.time.control_period
         at = self.scheduler.at
+        if group is not None:  # runs of instants up to the next other event, compiled
+            tick = 0
+            while tick < self.stop_ticks:
+                yield at(tick, Phase.CONTROL)
+                if self.interrupt.requested:
+                    raise KeyboardInterrupt
+                tick += group.run(tick) * period
+            return
         seconds = self.tb.seconds
         F = self.F
         if clock is None:
@@ -349,6 +366,25 @@ class Simulation:
                         time=t,
                     ) from exc
             self.time = t
+
+    def _compiled_group(self, names: list[str], clock: LocalClock | None) -> CompiledGroup | None:
+        """The compiled runner of a control group when every follower allows it (else
+        None); records each follower's control path."""
+        followers = [self.followers[n] for n in names]
+        reasons = {f.name: compiled_control.why_not(f, self) for f in followers}
+        if not self.compiled_control:
+            reasons = dict.fromkeys(reasons, "compiled control is off")
+        elif any(reasons.values()):
+            blocked = ", ".join(f"{n}: {r}" for n, r in reasons.items() if r)
+            reasons = {
+                n: r or f"another follower of its control group cannot ({blocked})"
+                for n, r in reasons.items()
+            }
+        self.control_paths.update({n: r or "compiled" for n, r in reasons.items()})
+        if any(r for r in reasons.values()):
+            return None
+        limits = [self.sc.followers.agents[n].divergence_limit for n in names]
+        return CompiledGroup(self, followers, limits)
 
     def _estimate(self, f: Follower, x: Array, tick: int) -> Array:
         """The state the control law sees: X_i, or with PETM-B the filter's X̂_i + F v̂_i."""

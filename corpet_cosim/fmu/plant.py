@@ -25,6 +25,7 @@ from __future__ import annotations
 import ctypes
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
@@ -117,6 +118,23 @@ def set_call_tracker(tracker: Any) -> None:
     _TRACKER = tracker
 
 
+@dataclass(frozen=True)
+class DirectHandles:
+    """An FMI 2.0 Co-Simulation plant's stepping functions and buffers for compiled callers
+    (``engine/compiled_control.py``, calling through ``fmu/ccall.py``): ``addresses`` =
+    (component, input value references, input values, output value references, output
+    values, ``fmi2SetReal``, ``fmi2DoStep``, ``fmi2GetReal``); ``inputs``/``outputs`` share
+    the plant's buffers; the call tracker's slot and its fields when supervised (else -1,
+    None)."""
+
+    addresses: Any
+    inputs: Any
+    outputs: Any
+    slot: int
+    track_slot: Any
+    track_time: Any
+
+
 class Plant:
     """One instance of a plant FMU, mapped by variable name.
 
@@ -195,6 +213,34 @@ class Plant:
         self._out_ptr = (ctypes.addressof(self._out_vr), ctypes.addressof(self._out_val))
         self._step_to = self._step_direct  # type: ignore[method-assign]
         self.path = "direct"
+
+    def direct_handles(self) -> DirectHandles | None:
+        """What compiled code needs to step this plant as :meth:`_step_direct` does (the
+        direct path only, else None): see :class:`DirectHandles`."""
+        if self.path != "direct" or ctypes.sizeof(ctypes.c_void_p) != 8:
+            return None
+        fn = self._fn
+
+        def address(f: Any) -> int:
+            return int(ctypes.cast(f, ctypes.c_void_p).value or 0)
+
+        component: Any = self._component
+        comp = int((component.value if isinstance(component, ctypes.c_void_p) else component) or 0)
+        track_slot = track_time = None
+        if self._track is not None:
+            base = ctypes.addressof(self._track)
+            kind = type(self._track)
+            track_slot = np.ctypeslib.as_array((ctypes.c_int32 * 1).from_address(base + kind.slot.offset))
+            track_time = np.ctypeslib.as_array((ctypes.c_double * 1).from_address(base + kind.time.offset))
+        functions = [address(fn[name]) for name in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")]
+        return DirectHandles(
+            addresses=np.array([comp, *self._in_ptr, *self._out_ptr, *functions], dtype=np.uint64),
+            inputs=np.ctypeslib.as_array(self._in_val),
+            outputs=np.ctypeslib.as_array(self._out_val),
+            slot=self._slot if self._track is not None else -1,
+            track_slot=track_slot,
+            track_time=track_time,
+        )
 
     def _mark(self) -> None:
         """An FMI call of this plant begins (for the supervisor of a child process)."""

@@ -150,9 +150,11 @@ def build_report(sim: Any, *, wall_time_s: float, error: str | None = None) -> d
     }
     report["network"] = network_report(sim)  # the medium and the clocks (report/network.py)
     # how each plant was stepped (docs/run-folder.md): "direct" (FMI 2.0 Co-Simulation, raw C
-    # calls), "fmpy" (the general path: FMI 3.0, Model Exchange), "python" (a stand-in plant)
+    # calls), "fmpy" (the general path: FMI 3.0, Model Exchange), "python" (a stand-in plant);
+    # and how its control instants ran: "compiled" (engine/compiled_control.py) or why not
+    paths = getattr(sim, "control_paths", {})
     report["plants"] = {
-        name: {"path": getattr(f.plant, "path", "python")}
+        name: {"path": getattr(f.plant, "path", "python"), "control": paths.get(name, "python")}
         for name, f in sim.followers.items()
         if hasattr(f, "plant")
     }

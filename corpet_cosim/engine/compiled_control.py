@@ -1,0 +1,330 @@
+"""Compiled control: runs of consecutive control instants in one compiled call per follower.
+
+Between two events of any other process (a sampling instant, a delivery, a delayed
+release, a recorded row) nothing but the controllers acts, and each follower's control
+instants touch only its own observer, plant, controller and delay line. So the control
+process, woken at a control instant, looks at SimPy's queue for the next other event and
+runs every control instant up to it at once: per follower one call of the model's
+compiled ``_batch`` (``agents/codegen.py``), which does what the Python path
+(``Simulation._control_step``) does at each instant — observer to t (eq. (7)), the plant
+FMU through ``fmi2SetReal``/``fmi2DoStep``/``fmi2GetReal`` called by address, the
+divergence check, U_i(t) (eq. (21)), the delay line and the metrics — with the same
+operations in the same order, so results are identical (docs/engine.md, "Compiled
+control").
+
+A group is compiled when every follower in it has an FMI 2.0 Co-Simulation plant on the
+direct path, the ``predictor`` law, no PETM-B filter, an actuator delay that is a multiple
+of the control period and no local clock (a disturbance input is evaluated in Python for
+the instants of a call, then applied by the call); otherwise it runs on the
+Python path (:func:`why_not` says why; ``report.json`` ``plants.<name>.control``).
+
+Errors are those of the Python path, at the same (instant, follower): when a follower
+fails at instant k, the followers after it run only to k − 1 and the metrics of those
+before it are restored to their values after instant k (each call keeps a snapshot per
+instant), so a failed run reports what the Python path would have.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from corpet_cosim.agents.controller import PredictorController
+from corpet_cosim.agents.kernels import expm_apply
+from corpet_cosim.agents.observer import DistributedObserver
+from corpet_cosim.engine import build
+from corpet_cosim.engine.metrics import FIELDS, SETTLE_BAND, ArrayMetrics
+from corpet_cosim.engine.timebase import Phase
+from corpet_cosim.errors import CorpetError, SimulationError
+
+if TYPE_CHECKING:
+    from corpet_cosim.engine.build import Follower
+    from corpet_cosim.engine.simulation import Simulation
+
+Array = NDArray[np.float64]
+
+#: control instants per compiled call, at most, summed over the group's followers (a stop
+#: request is seen between calls)
+WORK_PER_CALL = 65536
+_NOTHING = np.zeros((1, 1, 1))
+
+
+@njit(cache=True)
+def leader_states(S: Array, v0: Array, ts: Array, V: Array) -> None:  # pragma: no cover - compiled
+    """V[k] = v(t_k) = expm(S t_k) v0, as ``Simulation.leader_state`` computes it."""
+    for k in range(ts.shape[0]):
+        V[k] = expm_apply(S * ts[k], v0)
+
+
+def why_not(f: Follower, sim: Simulation) -> str | None:
+    """Why follower ``f`` cannot run compiled (None: it can)."""
+    plant = f.plant
+    checks = (
+        (
+            getattr(plant, "path", None) == "direct" and hasattr(plant, "direct_handles"),
+            "its plant is not an FMI 2.0 Co-Simulation FMU on the direct path",
+        ),
+        (type(f.controller) is PredictorController, "its control law is not the built-in predictor"),
+        (type(f.observer) is DistributedObserver, "its observer is not the built-in distributed observer"),
+        (f.filter is None, "it has a PETM-B filter"),
+        (f.aligned, "its actuator delay is not a multiple of the control period"),
+        (f.name not in sim.clocks, "it has a local clock"),
+    )
+    return next((reason for ok, reason in checks if not ok), None)
+
+
+class _InstantError(Exception):
+    """A follower failed at instant ``k`` of a call (its error in ``error``)."""
+
+    def __init__(self, k: int, error: BaseException) -> None:
+        self.k = k
+        self.error = error
+
+
+class CompiledFollower:
+    """One follower's arguments of ``_batch``, allocated once and synchronised with the
+    Python objects around every call."""
+
+    def __init__(self, f: Follower, sim: Simulation, limit: float, capacity: int) -> None:
+        self.f = f
+        ctl = f.controller
+        assert isinstance(ctl, PredictorController)
+        handles = f.plant.direct_handles()  # type: ignore[attr-defined]
+        assert handles is not None
+        self.handles = handles
+        batch = ctl.model.compiled.batch
+        assert batch is not None  # every generated module has one
+        self.batch = batch
+        self.S = sim.S
+        self.ofl = np.array([0.0, f.observer.max_step, f.observer.kappa2])
+        # the delay line as a ring of (release tick, value): at most D / period + 1 queued
+        per = sim.tb.ticks(sim.sc.time.control_period)
+        size = f.delay_ticks // per + 2
+        self.ring_t = np.zeros(size, dtype=np.int64)
+        self.ring_v = np.zeros(size)
+        self.ring_s = np.zeros(2, dtype=np.int64)
+        metrics = ArrayMetrics(f.metrics.tail_start)  # the accumulators in place for _batch
+        for name in FIELDS:
+            setattr(metrics, name, getattr(f.metrics, name))
+        f.metrics = metrics
+        self.met = metrics.values
+        self.snap = np.zeros((capacity, len(FIELDS)))
+        self.pst = np.zeros(2)
+        self.ipar = np.array(
+            [0, per, f.delay_ticks, len(handles.inputs), len(handles.outputs), handles.slot, 0, 0],
+            dtype=np.int64,
+        )
+        self.fpar = np.array([limit, sim.sc.time.control_period, f.metrics.tail_start, 0.0, 0.0, SETTLE_BAND])
+        self.status = np.zeros(3, dtype=np.int64)
+        if f.disturbance is not None:
+            self.ipar[7] = 1
+        self.dist = np.zeros(capacity)
+        dummy = np.zeros(1)
+        self.track_slot = (
+            handles.track_slot if handles.track_slot is not None else np.zeros(1, dtype=np.int32)
+        )
+        self.track_time = handles.track_time if handles.track_time is not None else dummy
+        self._take_delay_line()
+
+    def _take_delay_line(self) -> None:
+        """Move what the follower's delay line holds into the ring (empty at the start)."""
+        line = self.f.delay_line
+        queued = list(line._queue)
+        for k, (release, value) in enumerate(queued):
+            self.ring_t[k] = release
+            self.ring_v[k] = value
+        self.ring_s[:] = (0, len(queued))
+        line._queue.clear()
+        self.fpar[3] = line.current
+
+    def run(self, tick0: int, count: int, ts: Array, y0s: Array, V: Array, h1: float | None) -> None:
+        """Instants tick0 + k·period, k < count; raises :class:`_InstantError`."""
+        f = self.f
+        failed: _InstantError | None = None
+        if f.disturbance is not None:  # d(t_k), evaluated in Python as the Python path does
+            count, failed = self._disturbances(ts, count)
+        obs = f.observer
+        ctl = f.controller
+        assert isinstance(ctl, PredictorController)
+        plant: Any = f.plant
+        span = float(ts[0]) - obs.t
+        half0 = full0 = half1 = full1 = _NOTHING
+        if span > 0.0:
+            steps = max(1, math.ceil(span / obs.max_step - 1e-9))
+            half0, full0 = obs._propagators(span / steps)
+        if count > 1 and h1 is not None:
+            half1, full1 = obs._propagators(h1)
+        ofl = self.ofl
+        ofl[0] = obs.t
+        params = ctl._params
+        params[0] = ctl._head
+        pst = self.pst
+        pst[0] = plant.time
+        pst[1] = 1.0 if plant._inputs_dirty else 0.0
+        ipar = self.ipar
+        ipar[0] = tick0
+        ipar[6] = count
+        fpar = self.fpar
+        fpar[3] = f.u_applied
+        fpar[4] = ctl.last_output
+        met = self.met
+        status = self.status
+        status[:] = 0
+        h = self.handles
+        error: BaseException | None = None
+        try:
+            S_hat, v_hat = self.batch(
+                ts, y0s, V, self.dist, obs._values, half0, full0, half1, full1, obs._signs, obs.S_hat, obs._dS,
+                obs.v_hat, ofl, f.x, ctl._hist, params, ctl.F, ctl.K, self.ring_t, self.ring_v,
+                self.ring_s, self.S, met, self.snap, h.addresses, h.inputs, h.outputs, pst,
+                self.track_slot, self.track_time, ipar, fpar, status,
+            )  # fmt: skip
+            obs.S_hat = S_hat
+            obs.v_hat = v_hat
+        except (ArithmeticError, ValueError) as exc:  # a model evaluated outside its domain
+            error = SimulationError(
+                f"evaluating the controller's model failed: {type(exc).__name__}: {exc}",
+                agent=f.name,
+                time=float(ts[int(status[1])]),
+            )
+            status[0] = -1
+        obs.t = float(ofl[0])
+        ctl._head = int(params[0])
+        ctl.last_output = float(fpar[4])
+        f.u_applied = float(fpar[3])
+        plant.time = float(pst[0])
+        plant._inputs_dirty = bool(pst[1])
+        code = int(status[0])
+        if code == 0:
+            if failed is not None:
+                raise failed
+            return
+        k = int(status[1])
+        raise _InstantError(k, error if error is not None else self._error(code, k, float(ts[k])))
+
+    def _disturbances(self, ts: Array, count: int) -> tuple[int, _InstantError | None]:
+        """Fill ``dist`` for the instants; at a failing evaluation, the instants before it
+        and the failure (which the Python path raises at that instant's end)."""
+        disturbance = self.f.disturbance
+        assert disturbance is not None
+        dist = self.dist
+        for k in range(count):
+            t = float(ts[k])
+            try:
+                dist[k] = disturbance(t)
+            except (ArithmeticError, ValueError) as exc:
+                error = SimulationError(
+                    f"evaluating the controller's model failed: {type(exc).__name__}: {exc}",
+                    agent=self.f.name,
+                    time=t,
+                )
+                return k, _InstantError(k, error)
+        return count, None
+
+    def _error(self, code: int, k: int, t: float) -> CorpetError:
+        """The Python path's error for a status of ``_batch``."""
+        f = self.f
+        plant: Any = f.plant
+        detail = int(self.status[2])
+        if code == 1:
+            return plant._sim_error(f"step_to({t}) is before the plant's time {plant.time}")
+        if code in (2, 3, 4):
+            function = {2: "fmi2SetReal", 3: "fmi2DoStep", 4: "fmi2GetReal"}[code]
+            return plant._call_error(function, detail)
+        if code == 5:
+            value = float(self.handles.outputs[detail])
+            return plant._sim_error(f"output {plant.output_names[detail]!r} is {value} (not finite)")
+        if code == 6:
+            limit = float(self.fpar[0])
+            return SimulationError(
+                f"the output diverged: |y| = {abs(float(f.x[0])):.3g} exceeds divergence_limit = {limit:g}",
+                agent=f.name,
+                fmu=build.plant_label(plant),
+                time=t,
+            )
+        return SimulationError("the control input is not finite", agent=f.name, time=t)
+
+    def restore(self, k: int) -> None:
+        """The metrics as they were after instant k of the last call."""
+        self.met[:] = self.snap[k]
+
+
+class CompiledGroup:
+    """The followers of one control process, each run by its model's ``_batch``."""
+
+    def __init__(self, sim: Simulation, followers: list[Follower], limits: list[float]) -> None:
+        self.sim = sim
+        self.capacity = max(1, WORK_PER_CALL // max(1, len(followers)))
+        self.members = [
+            CompiledFollower(f, sim, lim, self.capacity) for f, lim in zip(followers, limits, strict=True)
+        ]
+        self.period = sim.tb.ticks(sim.sc.time.control_period)
+        self.max_step = sim.sc.observer.max_step
+
+    def horizon(self, tick: int) -> int:
+        """How many control instants from ``tick`` run before any other process acts: up
+        to the next queued event (included when it comes after the CONTROL phase of its
+        instant), the stop, and :data:`WORK_PER_CALL`."""
+        sim = self.sim
+        bound = sim.stop_ticks
+        queue = getattr(sim.env, "_queue", None)
+        if queue is None:  # pragma: no cover - SimPy keeps its queue there
+            return 1
+        if queue:
+            when, priority = int(queue[0][0]), int(queue[0][1])
+            bound = min(bound, when if priority <= Phase.CONTROL else when + 1)
+        count = (bound - tick - 1) // self.period + 1
+        return max(1, min(count, self.capacity))
+
+    def _regular_step(self, ts: Array, count: int) -> tuple[int, float | None]:
+        """The observer's step for instants 1.. (span t_k − t_{k−1}); the instants are cut
+        where a span would need other cached propagators than instant 1's."""
+        if count < 2:
+            return count, None
+        spans = np.diff(ts)
+        steps = np.maximum(1, np.ceil(spans / self.max_step - 1e-9))
+        hs = spans / steps
+        first = float(hs[0])
+        if np.all(hs == first):
+            return count, first
+        key = round(first, 12)
+        for j in range(1, len(hs)):
+            if round(float(hs[j]), 12) != key:
+                return j + 1, first
+        return count, first
+
+    def run(self, tick: int) -> int:
+        """Run the control instants from ``tick`` to the horizon; return how many ran."""
+        sim = self.sim
+        count = self.horizon(tick)
+        period = self.period
+        ts = np.multiply(tick + period * np.arange(count, dtype=np.int64), sim.tb.tick, dtype=np.float64)
+        count, h1 = self._regular_step(ts, count)
+        ts = ts[:count]
+        V = np.empty((count, sim.nv))
+        leader_states(sim.S, sim.v0, ts, V)  # Simulation.leader_state at each instant
+        sim._leader_cache = (tick + (count - 1) * period, V[count - 1].copy())
+        F = sim.F
+        y0s = np.array([float(F @ V[k]) for k in range(count)])
+        best: tuple[int, int, BaseException] | None = None
+        for p, member in enumerate(self.members):
+            limit = count if best is None else best[0]
+            if limit == 0:
+                continue
+            try:
+                member.run(tick, limit, ts, y0s, V, h1)
+            except _InstantError as failure:
+                best = (failure.k, p, failure.error)
+        if best is None:
+            sim.time = float(ts[count - 1])
+            return count
+        k, failed, error = best
+        for p in range(failed):
+            self.members[p].restore(k)
+        if k > 0:
+            sim.time = float(ts[k - 1])
+        raise error

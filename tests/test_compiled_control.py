@@ -1,0 +1,146 @@
+"""Compiled control (engine/compiled_control.py) against the Python path.
+
+Both make the same operations in the same order (observer steps, FMI calls, control
+law, delay line, metrics), so every signal, every event and every report number must
+agree exactly — on clean and impaired networks, on failures (the same error at the same
+instant and follower, the same metrics up to it), and the report says which path ran.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from corpet_cosim.api import Simulation, load_scenario
+from corpet_cosim.engine import compiled_control
+from corpet_cosim.errors import CorpetError
+from helpers import SCENARIOS, event_log, scenario_copy
+
+IGNORED = {"wall_time_s", "preflight", "control"}
+
+
+def _numbers(report: dict) -> str:
+    def strip(d):
+        if isinstance(d, dict):
+            return {k: strip(v) for k, v in d.items() if k not in IGNORED}
+        if isinstance(d, list):
+            return [strip(x) for x in d]
+        return d
+
+    return json.dumps(strip(report), sort_keys=True)
+
+
+def _run(loaded, compiled: bool, stop: float | None = None):
+    sim = Simulation(loaded, stop=stop, compiled_control=compiled)
+    error = None
+    try:
+        sim.run()
+    except CorpetError as exc:
+        error = exc
+    sim.finish()
+    result = sim.result()
+    sim.close()
+    return sim, result, error
+
+
+def _assert_identical(loaded, stop=None, *, expect_error=False):
+    runs = [_run(loaded, compiled, stop) for compiled in (False, True)]
+    (py_sim, py, py_err), (c_sim, c, c_err) = runs
+    assert set(c_sim.control_paths.values()) == {"compiled"}
+    assert set(py_sim.control_paths.values()) == {"compiled control is off"}
+    assert str(py_err) == str(c_err)
+    assert (py_err is not None) == expect_error
+    assert py_sim.time == c_sim.time
+    for name, column in py.signals.items():
+        np.testing.assert_array_equal(column, c.signals[name], err_msg=name)
+    assert event_log(py_sim) == event_log(c_sim)
+    assert _numbers(py.report) == _numbers(c.report)
+    return py, c, py_err
+
+
+VARIANTS = {
+    "clean": {},
+    "latency, jitter and loss": {"network.latency": 0.0023, "network.jitter": 0.012, "network.loss": 0.1},
+    "no ack, rows every 7 ms": {
+        "network.latency": 0.0012,
+        "network.ack": False,
+        "time.record_interval": 0.007,
+    },
+    "observer sub-steps": {"observer.max_step": 0.0004},
+}
+
+
+@pytest.mark.parametrize("variant", list(VARIANTS))
+def test_the_paper_scenario_is_identical_on_both_paths(paper, variant):
+    loaded = load_scenario(SCENARIOS / "paper_matched_delay.yaml", VARIANTS[variant])
+    _assert_identical(loaded, stop=3.0)
+
+
+@pytest.mark.parametrize("name", ["second_order", "strict_feedback_4", "can_bus"])
+def test_other_models_and_media_are_identical_on_both_paths(paper, name):
+    _assert_identical(load_scenario(SCENARIOS / f"{name}.yaml"), stop=2.0)
+
+
+def test_a_diverging_follower_fails_at_the_same_instant_with_the_same_metrics(paper):
+    loaded = load_scenario(
+        SCENARIOS / "paper_matched_delay.yaml",
+        {"followers.agents.f2.gain": 3, "followers.agents.f2.divergence_limit": 50},
+    )
+    _, c, error = _assert_identical(loaded, stop=4.0, expect_error=True)
+    assert "agent f2" in str(error) and "diverged" in str(error)
+    assert c.report["complete"] is False and 1.0 < c.report["simulated_time"] < 2.0
+
+
+def test_the_earliest_failure_wins_across_the_followers_of_one_call(tmp_path, paper):
+    """f1 fails 3 ms after f3: both inside one compiled call (no other event in between),
+    f1 first in order. The Python path raises f3's error; so must the compiled one, with
+    f1's metrics as they were after f3's instant."""
+    faulty = (SCENARIOS.parent / "fmus" / "FaultyPlant.fmu").as_posix()
+
+    def plant(fail_at):
+        return (
+            f"{{fmu: {faulty}, input: u, output: x, parameters: {{a: 1.0, failAt: {fail_at}, failMode: 2}}}}"
+        )
+
+    def edit(text):
+        text = text.replace("parameters: {a: 1.0, b: 0.1}", "parameters: {a: 1.0}")
+        for name, x0 in (("f2", "-0.5"), ("f4", "-1.2")):
+            text = text.replace(
+                f"{name}: {{plant: {{start: {{x: {x0}}}}}}}",
+                f"{name}: {{plant: {{start: {{x: {x0}}}, parameters: {{b: 0.1}}}}}}",
+            )
+        text = text.replace("f1: {plant: {start: {x: 1.0}}}", f"f1: {{plant: {plant(1.0065)}}}")
+        return text.replace("f3: {plant: {start: {x: 0.8}}}", f"f3: {{plant: {plant(1.0035)}}}")
+
+    path = scenario_copy(tmp_path, "paper_matched_delay", 3.0, edit)
+    loaded = load_scenario(path)
+    _, c, error = _assert_identical(loaded, expect_error=True)
+    assert "agent f3" in str(error) and "fmi2DoStep returned error" in str(error)
+    assert math.isclose(c.report["simulated_time"], 1.003)
+
+
+def test_a_follower_that_cannot_run_compiled_keeps_its_group_on_the_python_path(paper):
+    loaded = load_scenario(SCENARIOS / "paper_matched_delay.yaml", {"followers.agents.f3.delay": 0.1505})
+    sim = Simulation(loaded, stop=0.01)
+    sim.run()
+    report = sim.report()
+    sim.close()
+    reasons = {name: entry["control"] for name, entry in report["plants"].items()}
+    assert reasons["f3"] == "its actuator delay is not a multiple of the control period"
+    assert reasons["f1"].startswith("another follower of its control group cannot (f3:")
+    assert compiled_control.why_not(sim.followers["f1"], sim) is None
+
+
+def test_a_disturbance_input_is_identical_on_both_paths(paper):
+    _assert_identical(load_scenario(SCENARIOS / "paper_complex_nonlinear.yaml"), stop=3.0)
+
+
+def test_a_disturbance_failing_at_run_time_fails_at_the_same_instant(paper):
+    loaded = load_scenario(
+        SCENARIOS / "paper_complex_nonlinear.yaml", {"followers.agents.f2.disturbance": "log(1.0045 - t)"}
+    )
+    _, c, error = _assert_identical(loaded, stop=3.0, expect_error=True)
+    assert "agent f2" in str(error) and "ValueError" in str(error)
