@@ -142,5 +142,5 @@ def test_a_disturbance_failing_at_run_time_fails_at_the_same_instant(paper):
     loaded = load_scenario(
         SCENARIOS / "paper_complex_nonlinear.yaml", {"followers.agents.f2.disturbance": "log(1.0045 - t)"}
     )
-    _, c, error = _assert_identical(loaded, stop=3.0, expect_error=True)
+    _, _, error = _assert_identical(loaded, stop=3.0, expect_error=True)
     assert "agent f2" in str(error) and "ValueError" in str(error)
