@@ -180,8 +180,8 @@ class CompiledFollower:
             S_hat, v_hat = self.batch(
                 ts, y0s, V, self.dist, obs._values, half0, full0, half1, full1, obs._signs,
                 obs.S_hat, obs._dS, obs.v_hat, ofl, f.x, ctl._hist, params, ctl.F, ctl.K,
-                self.ring_t, self.ring_v, self.ring_s, self.S, met, self.snap, h.addresses, h.inputs, h.outputs, pst,
-                self.track_slot, self.track_time, ipar, fpar, status,
+                self.ring_t, self.ring_v, self.ring_s, self.S, met, self.snap, h.addresses,
+                h.inputs, h.outputs, pst, self.track_slot, self.track_time, ipar, fpar, status,
             )  # fmt: skip
             obs.S_hat = S_hat
             obs.v_hat = v_hat
