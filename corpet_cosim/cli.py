@@ -144,15 +144,25 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _add_fmu_new(fsub: Any) -> None:
-    from corpet_cosim.fmu.new import EXAMPLE
+#: the epilog of ``corpet fmu new`` (here, so that building the parser imports no FMU code)
+FMU_NEW_EXAMPLE = """example (a pendulum with a control input u and a damping parameter b):
+  corpet fmu new Pendulum --state x1,x2 --input u \\
+      --equation "x1' = x2" --equation "x2' = -sin(x1) - b*x2 + u" \\
+      --parameter b=0.1 --fmi 3 --out my_fmus
+  → my_fmus/Pendulum.fmu; name it in a scenario as
+    plant: {fmu: my_fmus/Pendulum.fmu, input: u, output: [x1, x2], parameters: {b: 0.2}}
+Right-hand sides use the scenario expression language: numbers, the states, inputs,
+parameters and t, + - * / ** %, pi, e and sin cos tan asin acos atan atan2 sinh cosh
+tanh exp log ln log10 sqrt abs min max sign sat."""
 
+
+def _add_fmu_new(fsub: Any) -> None:
     new: argparse.ArgumentParser = fsub.add_parser(
         "new",
         help="write and build a plant FMU from its equations (no C needed)",
         description="Write a source FMU on the project's C core from state equations in the "
         "scenario expression language, build it with FMPy's source-FMU build and validate it.",
-        epilog=EXAMPLE,
+        epilog=FMU_NEW_EXAMPLE,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     new.add_argument("name", help="model name (a C identifier); the FMU is OUT/NAME.fmu")

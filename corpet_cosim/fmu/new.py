@@ -55,16 +55,6 @@ C_OPERATORS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/"}
 _IDENT = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 _RESERVED = {"t", "time", "internalMaxStep", *expressions.FUNCTIONS, *expressions.CONSTANTS}
 
-EXAMPLE = """example (a pendulum with a control input u and a damping parameter b):
-  corpet fmu new Pendulum --state x1,x2 --input u \\
-      --equation "x1' = x2" --equation "x2' = -sin(x1) - b*x2 + u" \\
-      --parameter b=0.1 --fmi 3 --out my_fmus
-  → my_fmus/Pendulum.fmu; name it in a scenario as
-    plant: {fmu: my_fmus/Pendulum.fmu, input: u, output: [x1, x2], parameters: {b: 0.2}}
-Right-hand sides use the scenario expression language: numbers, the states, inputs,
-parameters and t, + - * / ** %, pi, e and sin cos tan asin acos atan atan2 sinh cosh
-tanh exp log ln log10 sqrt abs min max sign sat."""
-
 
 @dataclass(frozen=True)
 class PlantSpec:
