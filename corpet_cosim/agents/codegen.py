@@ -227,14 +227,19 @@ def _filter_step(x_hat, h, v, S, F, u_delayed, innovation):
 # status codes of _batch (engine/compiled_control.py turns them into the Python path's errors)
 BATCH = """
 def _batch(ts, y0s, V, dist, values, half0, full0, half1, full1, signs, S_hat, dS, v_hat, ofl,
-           x, hist, params, F, K, ring_t, ring_v, ring_s, S, met, snap,
+           x, hist, params, F, K, ring_t, ring_v, ring_s, S, v0, met, snap,
            addr, in_val, out_val, pst, track_i, track_t, ipar, fpar, status):
     # addr = (component, input refs, input values, output refs, output values, fmi2SetReal,
     # fmi2DoStep, fmi2GetReal) as addresses; ofl = (observer time, max_step, kappa2);
     # ipar = (first tick, period, D ticks, n_in, n_out, tracker slot, instants, with a
     # disturbance: dist[k] its value at instant k, input 1);
     # fpar = (divergence limit, dt, tail start, u applied, last output, settling band);
-    # pst = (plant time, inputs dirty); met: the metrics (NaN: none yet)
+    # pst = (plant time, inputs dirty); met: the metrics (NaN: none yet). With instants < 0:
+    # only the leader's states V[k] = expm(S t_k) v0 at the -instants given (Simulation.leader_state)
+    if ipar[6] < 0:
+        for k in range(-ipar[6]):
+            V[k] = expm_apply(S * ts[k], v0)
+        return S_hat, v_hat
     tick0 = ipar[0]
     period = ipar[1]
     delay = ipar[2]

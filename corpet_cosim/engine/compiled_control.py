@@ -30,11 +30,9 @@ import math
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
 from corpet_cosim.agents.controller import PredictorController
-from corpet_cosim.agents.kernels import expm_apply
 from corpet_cosim.agents.observer import DistributedObserver
 from corpet_cosim.engine import build
 from corpet_cosim.engine.metrics import FIELDS, SETTLE_BAND, ArrayMetrics
@@ -51,13 +49,6 @@ Array = NDArray[np.float64]
 #: request is seen between calls)
 WORK_PER_CALL = 65536
 _NOTHING = np.zeros((1, 1, 1))
-
-
-@njit(cache=True)
-def leader_states(S: Array, v0: Array, ts: Array, V: Array) -> None:  # pragma: no cover - compiled
-    """V[k] = v(t_k) = expm(S t_k) v0, as ``Simulation.leader_state`` computes it."""
-    for k in range(ts.shape[0]):
-        V[k] = expm_apply(S * ts[k], v0)
 
 
 def why_not(f: Follower, sim: Simulation) -> str | None:
@@ -93,6 +84,7 @@ class CompiledFollower:
         self.f = f
         ctl = f.controller
         assert isinstance(ctl, PredictorController)
+        self.ctl = ctl
         handles = f.plant.direct_handles()  # type: ignore[attr-defined]
         assert handles is not None
         self.handles = handles
@@ -100,6 +92,7 @@ class CompiledFollower:
         assert batch is not None  # every generated module has one
         self.batch = batch
         self.S = sim.S
+        self.v0 = sim.v0
         self.ofl = np.array([0.0, f.observer.max_step, f.observer.kappa2])
         # the delay line as a ring of (release tick, value): at most D / period + 1 queued
         per = sim.tb.ticks(sim.sc.time.control_period)
@@ -180,7 +173,7 @@ class CompiledFollower:
             S_hat, v_hat = self.batch(
                 ts, y0s, V, self.dist, obs._values, half0, full0, half1, full1, obs._signs,
                 obs.S_hat, obs._dS, obs.v_hat, ofl, f.x, ctl._hist, params, ctl.F, ctl.K,
-                self.ring_t, self.ring_v, self.ring_s, self.S, met, self.snap, h.addresses,
+                self.ring_t, self.ring_v, self.ring_s, self.S, self.v0, met, self.snap, h.addresses,
                 h.inputs, h.outputs, pst, self.track_slot, self.track_time, ipar, fpar, status,
             )  # fmt: skip
             obs.S_hat = S_hat
@@ -205,6 +198,22 @@ class CompiledFollower:
             return
         k = int(status[1])
         raise _InstantError(k, error if error is not None else self._error(code, k, float(ts[k])))
+
+    def leader_states(self, ts: Array, V: Array) -> None:
+        """V[k] = v(t_k) = expm(S t_k) v0 (``Simulation.leader_state``), by ``_batch``."""
+        ipar = self.ipar
+        saved = ipar[6]
+        ipar[6] = -len(ts)
+        obs = self.f.observer
+        self.batch(
+            ts, ts, V, self.dist, obs._values, _NOTHING, _NOTHING, _NOTHING, _NOTHING, obs._signs,
+            obs.S_hat, obs._dS, obs.v_hat, self.ofl, self.f.x, self.ctl._hist, self.ctl._params,
+            self.ctl.F, self.ctl.K,
+            self.ring_t, self.ring_v, self.ring_s, self.S, self.v0, self.met, self.snap,
+            self.handles.addresses, self.handles.inputs, self.handles.outputs, self.pst,
+            self.track_slot, self.track_time, ipar, self.fpar, self.status,
+        )  # fmt: skip
+        ipar[6] = saved
 
     def _disturbances(self, ts: Array, count: int) -> tuple[int, _InstantError | None]:
         """Fill ``dist`` for the instants; at a failing evaluation, the instants before it
@@ -306,7 +315,7 @@ class CompiledGroup:
         count, h1 = self._regular_step(ts, count)
         ts = ts[:count]
         V = np.empty((count, sim.nv))
-        leader_states(sim.S, sim.v0, ts, V)  # Simulation.leader_state at each instant
+        self.members[0].leader_states(ts, V)  # Simulation.leader_state at each instant
         sim._leader_cache = (tick + (count - 1) * period, V[count - 1].copy())
         F = sim.F
         y0s = np.array([float(F @ V[k]) for k in range(count)])
