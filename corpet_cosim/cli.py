@@ -11,6 +11,7 @@ import contextlib
 import json
 import logging
 import math
+import os
 import signal
 import sys
 import time
@@ -23,6 +24,10 @@ from corpet_cosim import __version__
 from corpet_cosim.errors import CorpetError, Problem, ScenarioError
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+#: LLVM optimisation level of the JIT kernels in a ``corpet`` process, unless NUMBA_OPT is
+#: set: level 1 compiles a cold cache in ~¾ of level 3's time and runs as fast; without
+#: fast-math both levels keep IEEE semantics, so results are identical (docs/engine.md)
+NUMBA_OPT_LEVEL = "1"
 
 EXAMPLES = """examples:
   corpet run scenarios/paper_matched_delay.yaml --out runs/matched
@@ -493,10 +498,16 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    if "numba" not in sys.modules:  # read by numba when it is first imported
+        os.environ.setdefault("NUMBA_OPT", NUMBA_OPT_LEVEL)
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="corpet: %(message)s")
     warnings.simplefilter("default")
+    if args.command in ("run", "sweep"):  # a cold JIT cache: the shared kernels compile beside us
+        from corpet_cosim.agents import warm
+
+        warm.start_helper()
     handlers = {
         "run": _cmd_run,
         "check": _cmd_check,

@@ -25,6 +25,7 @@ import numpy as np
 from numba import njit
 
 from corpet_cosim.agents import codegen
+from corpet_cosim.agents.cache import cache_dir
 from corpet_cosim.scenario import expressions
 
 if TYPE_CHECKING:
@@ -255,26 +256,6 @@ def model_key(model: ControllerModel, scheme: str) -> str:
     versions = (numba.__version__, sys.version, _sympy_version())
     stamp.update("|".join(versions).encode())
     return f"corpet_model_{stamp.hexdigest()[:20]}"
-
-
-def cache_dir() -> Path | None:
-    """Where compiled models are kept across runs: $CORPET_CACHE_DIR, else the user cache
-    folder; None when it cannot be written (models are then compiled in every process)."""
-    root = os.environ.get("CORPET_CACHE_DIR")
-    base = (
-        Path(root)
-        if root
-        else Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "corpet_cosim"
-    )
-    folder = base / "jit"
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        probe = folder / f".probe-{os.getpid()}"
-        probe.write_text("")
-        probe.unlink()
-    except OSError:
-        return None
-    return folder
 
 
 def _load_module(name: str, make_source: Callable[[], str]) -> tuple[dict[str, Any], str]:

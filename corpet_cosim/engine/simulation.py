@@ -33,6 +33,7 @@ import simpy
 from numpy.typing import NDArray
 from simpy.events import Event
 
+from corpet_cosim.agents import warm
 from corpet_cosim.agents.kernels import expm_apply
 from corpet_cosim.engine import build, compiled_control
 from corpet_cosim.engine.build import Follower
@@ -91,6 +92,7 @@ class Simulation:
         plants: build.PlantFactory = build.fmu_plant,
         compiled_control: bool = True,
     ) -> None:
+        warm.start_helper()  # with a cold JIT cache: kernels compiled beside this process
         self.loaded = loaded
         #: run control groups that allow it compiled (``engine/compiled_control.py``)
         self.compiled_control = compiled_control
