@@ -144,3 +144,20 @@ def test_a_disturbance_failing_at_run_time_fails_at_the_same_instant(paper):
     )
     _, _, error = _assert_identical(loaded, stop=3.0, expect_error=True)
     assert "agent f2" in str(error) and "ValueError" in str(error)
+
+
+def test_preloading_gives_the_kernels_of_a_real_run(paper):
+    """compiled_control.preload (what a sweep worker runs once per model, so that each
+    point's child inherits loaded kernels) must load the very signature a run calls: a
+    later run adds no second one."""
+    import numba
+
+    loaded = load_scenario(SCENARIOS / "paper_matched_delay.yaml")
+    compiled_control.preload(loaded)
+    sim = Simulation(loaded, stop=0.05)
+    sim.run()
+    batch = sim.followers["f1"].controller.model.compiled.batch
+    sim.close()
+    assert len(batch.signatures) == 1
+    warm_types = tuple(numba.typeof(a) for a in compiled_control._warmup_args(1, 2))
+    assert batch.signatures[0] == warm_types

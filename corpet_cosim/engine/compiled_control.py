@@ -33,6 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from corpet_cosim.agents.controller import PredictorController
+from corpet_cosim.agents.kernels import expm_apply, expm_matrix
 from corpet_cosim.agents.observer import DistributedObserver
 from corpet_cosim.engine import build
 from corpet_cosim.engine.metrics import FIELDS, SETTLE_BAND, ArrayMetrics
@@ -337,3 +338,40 @@ class CompiledGroup:
         if k > 0:
             sim.time = float(ts[k - 1])
         raise error
+
+
+def _warmup_args(n: int, nv: int) -> tuple[Any, ...]:
+    """Arguments of ``_batch`` with the types of a real call and no instant to run."""
+    f8 = np.zeros
+    i8 = np.zeros(2, dtype=np.int64)
+    props = np.zeros((1, nv, nv))
+    ipar = np.zeros(8, dtype=np.int64)  # instants = 0: returns at once
+    return (
+        f8(1), f8(1), f8((1, nv)), f8(1), f8((1, nv)), props, props, props, props, f8(1),
+        f8((nv, nv)), f8((nv, nv)), f8(nv), f8(3), f8(n), f8(2), f8(5), f8(nv), f8(n),
+        i8.copy(), f8(2), i8.copy(), f8((nv, nv)), f8(nv), f8(len(FIELDS)), f8((1, len(FIELDS))),
+        np.zeros(8, dtype=np.uint64), f8(1), f8(n), f8(2), np.zeros(1, dtype=np.int32), f8(1),
+        ipar, f8(6), np.zeros(3, dtype=np.int64),
+    )  # fmt: skip
+
+
+def preload(loaded: Any) -> None:
+    """Load (or compile) in this process the kernels a run of ``loaded`` calls, without
+    running anything: the model modules' ``_batch`` and the shared kernels. A sweep worker
+    does this once per model, so that the supervised child of each point inherits them
+    instead of loading them again (docs/engine.md). No FMU is touched."""
+    from corpet_cosim.agents import warm
+    from corpet_cosim.agents.control_model import ControllerModel
+
+    sc = loaded.scenario
+    nv = len(sc.leader.v0)
+    warm.warm_kernels()
+    S = np.zeros((nv, nv))
+    expm_apply(S, np.zeros(nv))
+    expm_matrix(S)
+    for cfg in sc.followers.agents.values():
+        n = len(cfg.plant.outputs)
+        model = ControllerModel(cfg.models, n, sc.controller.scheme)
+        batch = model.compiled.batch
+        if batch is not None:
+            batch(*_warmup_args(n, nv))

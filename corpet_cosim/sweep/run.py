@@ -67,6 +67,29 @@ def fingerprint(loaded: LoadedScenario, fmu_hashes: dict[Path, str] | None = Non
     return {"scenario_sha256": hashlib.sha256(text.encode()).hexdigest(), "fmu_sha256": fmus}
 
 
+#: model sets whose kernels this (worker) process has loaded (see _preload)
+_PRELOADED: set[str] = set()
+
+
+def _preload(scenario: str, overrides: dict[str, Any]) -> None:
+    """Load the point's compiled kernels in this worker once per model set, so that the
+    supervised child of every point inherits them instead of loading them again (~0.3 s a
+    point; docs/engine.md). An optimisation only: any problem is left to the point's run."""
+    from corpet_cosim.api import load_scenario
+    from corpet_cosim.engine.compiled_control import preload
+
+    try:
+        loaded = load_scenario(scenario, overrides)
+        sc = loaded.scenario
+        models = sorted({(len(c.plant.outputs), tuple(c.models)) for c in sc.followers.agents.values()})
+        key = json.dumps([sc.controller.scheme, len(sc.leader.v0), models])
+        if key not in _PRELOADED:
+            preload(loaded)
+            _PRELOADED.add(key)
+    except Exception:
+        return
+
+
 def run_point(
     scenario: str,
     overrides: dict[str, Any],
@@ -78,6 +101,7 @@ def run_point(
     (the point's fingerprint) is written into the run folder once the run has ended."""
     from corpet_cosim.isolation import run_scenario_supervised
 
+    _preload(scenario, overrides)
     t0 = time.perf_counter()
     try:  # in a supervised child process: a plant FMU that crashes or hangs fails this point only
         outcome = run_scenario_supervised(scenario, out_dir, overrides=overrides, figures=figures)
