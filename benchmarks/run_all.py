@@ -6,9 +6,9 @@
    simulation and of a whole ``corpet run`` (files and figures included), and the ratio to
    the FMU floor: the same plant FMUs stepped through the same communication points with
    FMPy alone (set input, doStep, get output every control period), measured here too;
-2. scaling: N = 4, 16, 64, 256 followers on a seeded sparse random digraph with a spanning
-   tree (average in-degree 2), 10 s: wall time, events/s, peak memory (each N in its own
-   process), and the fitted exponent of wall time against N;
+2. scaling: N = 4, 16, 64, 256 (``--large``: and 1024) followers on a seeded sparse random
+   digraph with a spanning tree (average in-degree 2), 10 s: wall time, events/s, peak
+   memory (each N in its own process), and the fitted exponent of wall time against N;
 3. predictor update cost for 150 and 1500 history samples (µs);
 4. the mosaik peer (``benchmarks/mosaik_peer.py``, the ``[bench]`` extra): the same four
    FMUs under mosaik with a trivial controller, as a whole process, against a whole
@@ -188,6 +188,7 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--quick", action="store_true", help="scaling up to N = 64 only")
     parser.add_argument("--paper", action="store_true", help="the paper scenario and the mosaik peer only")
+    parser.add_argument("--large", action="store_true", help="scaling up to N = 1024 (several minutes more)")
     parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
@@ -225,7 +226,7 @@ def main() -> None:
         )
     if args.paper:
         return
-    sizes = [4, 16, 64] if args.quick else [4, 16, 64, 256]
+    sizes = [4, 16, 64] if args.quick else [4, 16, 64, 256, 1024] if args.large else [4, 16, 64, 256]
     rows = scaling_benchmark(sizes, stop=10.0)
     print(
         f"{'N':>5} {'wall (s)':>9} {'SimPy events/s':>15} {'control updates/s':>18} {'peak MiB':>9}   (10 s)"
@@ -241,6 +242,9 @@ def main() -> None:
     if 256 in sizes:
         w256 = next(r["wall_s"] for r in rows if r["n"] == 256)
         print(f"256 followers × 10 s: {w256:.1f} s (target ≤ 60)")
+    if 1024 in sizes:
+        w1024 = next(r["wall_s"] for r in rows if r["n"] == 1024)
+        print(f"1024 followers × 10 s: {w1024:.1f} s (target ≤ 30)")
     print(
         f"ratio wall/N between N={rows[0]['n']} and N={rows[-1]['n']}: "
         f"{(rows[-1]['wall_s'] / rows[-1]['n']) / (rows[0]['wall_s'] / rows[0]['n']):.2f}"
