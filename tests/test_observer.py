@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -95,3 +97,20 @@ def test_petm_fires_exactly_when_h_v_positive(tau, dv, delta, gamma):
 @given(st.floats(0, 20), st.floats(0, 1), st.floats(0, 1))
 def test_threshold_decays_monotonically(tau, extra, gamma):
     assert threshold(0.1, gamma, tau + extra) <= threshold(0.1, gamma, tau)
+
+
+def test_theorem1_sums_are_those_of_the_papers_matrix_norms():
+    """M2 and M3 use Σ_i ‖Q e_i A_i1‖² and Σ_i ‖A_i1‖²; the code takes the rank-one norms as
+    products of vector norms. Checked against the matrix 2-norms (SVDs) of the definition."""
+    from scipy.linalg import solve_continuous_lyapunov
+
+    rng = np.random.default_rng(5)
+    N = 12
+    H = np.diag(rng.uniform(1.0, 2.0, N)) - 0.4 * (rng.random((N, N)) < 0.25) * rng.random((N, N))
+    Q = solve_continuous_lyapunov(H.T, 2.0 * np.eye(N))
+    rows = [H[i : i + 1, :] for i in range(N)]
+    sum_QA = sum(np.linalg.norm(Q @ np.eye(N)[:, [i]] @ r, 2) ** 2 for i, r in enumerate(rows))
+    sum_A = sum(np.linalg.norm(r, 2) ** 2 for r in rows)
+    b = theorem1_bound(H)
+    assert b["M2"] == pytest.approx(1.0 / (3.0 * N * sum_QA), rel=1e-12)
+    assert b["M3"] == pytest.approx(math.sqrt(1.0 / (3.0 * (2 * N + 5) * sum_A)), rel=1e-12)

@@ -172,9 +172,12 @@ def theorem1_bound(H: Array) -> dict[str, float]:
     # Q A1 + A1ᵀ Q = 2I  ⇔  A1ᵀ Q + Q A1 = 2I; scipy solves A X + X Aᴴ = Q
     Q = solve_continuous_lyapunov(A1.T, 2.0 * np.eye(N))
     norm_A1 = float(np.linalg.norm(A1, 2))
-    rows = [A1[i : i + 1, :] for i in range(N)]
-    sum_QA = float(sum(np.linalg.norm(Q @ np.eye(N)[:, [i]] @ r, 2) ** 2 for i, r in enumerate(rows)))
-    sum_A = float(sum(np.linalg.norm(r, 2) ** 2 for r in rows))
+    # Q e_i A_i1 is the outer product of Q's i-th column and A1's i-th row: its 2-norm is
+    # ‖Q e_i‖ ‖A_i1‖ (one product of vector norms instead of an SVD per row: O(N²), not O(N⁴))
+    row_sq = np.sum(A1 * A1, axis=1)  # ‖A_i1‖²
+    col_sq = np.sum(Q * Q, axis=0)  # ‖Q e_i‖²
+    sum_QA = float(col_sq @ row_sq)
+    sum_A = float(row_sq.sum())
     M1 = 1.0 / (8.0 * (2 * N + 5) * norm_A1**2)
     M2 = 1.0 / (3.0 * N * sum_QA) if sum_QA > 0 else math.inf
     M3 = math.sqrt(1.0 / (3.0 * (2 * N + 5) * sum_A)) if sum_A > 0 else math.inf

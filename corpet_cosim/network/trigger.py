@@ -167,10 +167,14 @@ class DecayingThreshold(_NoState):
         self.gammas = gammas
 
     def fires(self, tau: float, errors: Array, scales: Array) -> bool:
-        return any(
-            err - threshold(delta, gamma, tau) > 0.0
-            for err, delta, gamma in zip(errors, self.deltas, self.gammas, strict=True)
-        )
+        deltas = self.deltas
+        gammas = self.gammas
+        if len(errors) != len(deltas):
+            raise ValueError(f"{len(errors)} errors for {len(deltas)} thresholds")
+        for k in range(len(deltas)):  # noqa: SIM110 - a loop: 0.9 µs, any(genexpr) 2.1 µs
+            if errors[k] - deltas[k] * math.exp(-gammas[k] * tau) > 0.0:  # threshold()
+                return True
+        return False
 
 
 class Always(_NoState):
