@@ -19,7 +19,7 @@ from corpet_cosim.agents.laws import ControlLaw, make_law
 from corpet_cosim.agents.observer import DistributedObserver
 from corpet_cosim.engine.metrics import Metrics
 from corpet_cosim.engine.timebase import TimeBase
-from corpet_cosim.errors import FmuError, ScenarioError
+from corpet_cosim.errors import FmuError, ScenarioError, SimulationError
 from corpet_cosim.fmu.archive import open_fmu
 from corpet_cosim.fmu.plant import Plant
 from corpet_cosim.network.delayline import DelayLine
@@ -69,6 +69,29 @@ def fmu_plant(loaded: LoadedScenario, name: str, inputs: list[str]) -> PlantLike
         )
     except FmuError as exc:
         raise ScenarioError([loaded.problem(loc, str(p), hint=None) for p in exc.problems]) from exc
+
+
+def model_error(exc: BaseException, agent: str, t: float) -> SimulationError:
+    """The run-time error of a model (the controller's, or a disturbance expression)
+    evaluated outside its domain at time t."""
+    return SimulationError(
+        f"evaluating the controller's model failed: {type(exc).__name__}: {exc}", agent=agent, time=t
+    )
+
+
+def divergence_error(agent: str, plant: Any, y: float, limit: float, t: float) -> SimulationError:
+    """The output left its ``divergence_limit``."""
+    return SimulationError(
+        f"the output diverged: |y| = {abs(y):.3g} exceeds divergence_limit = {limit:g}",
+        agent=agent,
+        fmu=plant_label(plant),
+        time=t,
+    )
+
+
+def input_error(agent: str, t: float) -> SimulationError:
+    """The control law returned a non-finite U_i(t)."""
+    return SimulationError("the control input is not finite", agent=agent, time=t)
 
 
 def plant_label(plant: Any) -> str:

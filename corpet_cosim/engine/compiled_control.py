@@ -38,7 +38,7 @@ from corpet_cosim.agents.observer import DistributedObserver
 from corpet_cosim.engine import build
 from corpet_cosim.engine.metrics import FIELDS, SETTLE_BAND, ArrayMetrics
 from corpet_cosim.engine.timebase import Phase
-from corpet_cosim.errors import CorpetError, SimulationError
+from corpet_cosim.errors import CorpetError
 
 if TYPE_CHECKING:
     from corpet_cosim.engine.build import Follower
@@ -180,11 +180,7 @@ class CompiledFollower:
             obs.S_hat = S_hat
             obs.v_hat = v_hat
         except (ArithmeticError, ValueError) as exc:  # a model evaluated outside its domain
-            error = SimulationError(
-                f"evaluating the controller's model failed: {type(exc).__name__}: {exc}",
-                agent=f.name,
-                time=float(ts[int(status[1])]),
-            )
+            error = build.model_error(exc, f.name, float(ts[int(status[1])]))
             status[0] = -1
         obs.t = float(ofl[0])
         ctl._head = int(params[0])
@@ -227,12 +223,7 @@ class CompiledFollower:
             try:
                 dist[k] = disturbance(t)
             except (ArithmeticError, ValueError) as exc:
-                error = SimulationError(
-                    f"evaluating the controller's model failed: {type(exc).__name__}: {exc}",
-                    agent=self.f.name,
-                    time=t,
-                )
-                return k, _InstantError(k, error)
+                return k, _InstantError(k, build.model_error(exc, self.f.name, t))
         return count, None
 
     def _error(self, code: int, k: int, t: float) -> CorpetError:
@@ -249,14 +240,8 @@ class CompiledFollower:
             value = float(self.handles.outputs[detail])
             return plant._sim_error(f"output {plant.output_names[detail]!r} is {value} (not finite)")
         if code == 6:
-            limit = float(self.fpar[0])
-            return SimulationError(
-                f"the output diverged: |y| = {abs(float(f.x[0])):.3g} exceeds divergence_limit = {limit:g}",
-                agent=f.name,
-                fmu=build.plant_label(plant),
-                time=t,
-            )
-        return SimulationError("the control input is not finite", agent=f.name, time=t)
+            return build.divergence_error(f.name, plant, float(f.x[0]), float(self.fpar[0]), t)
+        return build.input_error(f.name, t)
 
     def restore(self, k: int) -> None:
         """The metrics as they were after instant k of the last call."""

@@ -40,7 +40,7 @@ from corpet_cosim.engine.build import Follower
 from corpet_cosim.engine.compiled_control import CompiledGroup
 from corpet_cosim.engine.recorder import Recorder
 from corpet_cosim.engine.timebase import Phase, Scheduler, TimeBase
-from corpet_cosim.errors import CorpetError, SimulationError
+from corpet_cosim.errors import CorpetError
 from corpet_cosim.network import media
 from corpet_cosim.network.channel import (
     KIND_OBSERVER,
@@ -227,7 +227,7 @@ class Simulation:
             groups.setdefault(self._clock_key(name), []).append(name)
         for key, names in groups.items():
             clock = self.clocks[names[0]] if key is not None else None
-            env.process(self._control_process(names, clock, self._compiled_group(names, clock)))
+            env.process(self._control_process(names, clock, self._compiled_group(names)))
         if self.recorder is not None or self._progress is not None:  # else its events carry nothing
             env.process(self._record_process())
 
@@ -362,14 +362,10 @@ class Simulation:
                 except CorpetError:
                     raise
                 except (ArithmeticError, ValueError) as exc:  # a model evaluated outside its domain
-                    raise SimulationError(
-                        f"evaluating the controller's model failed: {type(exc).__name__}: {exc}",
-                        agent=f.name,
-                        time=t,
-                    ) from exc
+                    raise build.model_error(exc, f.name, t) from exc
             self.time = t
 
-    def _compiled_group(self, names: list[str], clock: LocalClock | None) -> CompiledGroup | None:
+    def _compiled_group(self, names: list[str]) -> CompiledGroup | None:
         """The compiled runner of a control group when every follower allows it (else
         None); records each follower's control path."""
         followers = [self.followers[n] for n in names]
@@ -411,15 +407,10 @@ class Simulation:
         plant.read_into(x)
         y = x[0]
         if abs(y) > limit:
-            raise SimulationError(
-                f"the output diverged: |y| = {abs(y):.3g} exceeds divergence_limit = {limit:g}",
-                agent=f.name,
-                fmu=build.plant_label(plant),
-                time=t,
-            )
+            raise build.divergence_error(f.name, plant, float(y), limit, t)
         U = f.controller.update(x if f.filter is None else self._estimate(f, x, tick), obs.S_hat, obs.v_hat)
         if not math.isfinite(U):
-            raise SimulationError("the control input is not finite", agent=f.name, time=t)
+            raise build.input_error(f.name, t)
         if f.aligned:  # _schedule_release, inlined for the common case
             line = f.delay_line
             line.push(tick, U)
