@@ -161,3 +161,27 @@ def test_preloading_gives_the_kernels_of_a_real_run(paper):
     assert len(batch.signatures) == 1
     warm_types = tuple(numba.typeof(a) for a in compiled_control._warmup_args(1, 2))
     assert batch.signatures[0] == warm_types
+
+
+@pytest.mark.pure
+def test_array_metrics_accumulate_as_metrics_do():
+    """ArrayMetrics (the in-place accumulators of compiled control) read and add as Metrics."""
+    from corpet_cosim.engine.metrics import FIELDS, ArrayMetrics, Metrics
+
+    plain, arrayed = Metrics(tail_start=1.0), ArrayMetrics(tail_start=1.0)
+    assert [getattr(arrayed, n) for n in FIELDS if n != "last_error"] == [
+        getattr(plain, n) for n in FIELDS if n != "last_error"
+    ]
+    rng = np.random.default_rng(7)
+    for k in range(400):
+        t = k * 0.005
+        e = float(rng.normal(scale=0.05 if t < 1.0 else 0.005))
+        for m in (plain, arrayed):
+            m.add(t, e, 0.005)
+            if t >= 1.0:
+                m.add_observer(abs(e) * 2, abs(e) * 3)
+    for name in FIELDS:
+        assert getattr(arrayed, name) == getattr(plain, name), name
+    assert plain.tail_samples == 200 and plain.settle_candidate is not None
+    copy = ArrayMetrics.of(plain)
+    assert [getattr(copy, n) for n in FIELDS] == [getattr(plain, n) for n in FIELDS]

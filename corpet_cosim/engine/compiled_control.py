@@ -39,6 +39,7 @@ from corpet_cosim.engine import build
 from corpet_cosim.engine.metrics import FIELDS, SETTLE_BAND, ArrayMetrics
 from corpet_cosim.engine.timebase import Phase
 from corpet_cosim.errors import CorpetError
+from corpet_cosim.fmu.plant import ADDRESSES_FIT
 
 if TYPE_CHECKING:
     from corpet_cosim.engine.build import Follower
@@ -57,7 +58,7 @@ def why_not(f: Follower, sim: Simulation) -> str | None:
     plant = f.plant
     checks = (
         (
-            getattr(plant, "path", None) == "direct" and hasattr(plant, "direct_handles"),
+            getattr(plant, "path", None) == "direct" and hasattr(plant, "direct_handles") and ADDRESSES_FIT,
             "its plant is not an FMI 2.0 Co-Simulation FMU on the direct path",
         ),
         (type(f.controller) is PredictorController, "its control law is not the built-in predictor"),
@@ -101,9 +102,7 @@ class CompiledFollower:
         self.ring_t = np.zeros(size, dtype=np.int64)
         self.ring_v = np.zeros(size)
         self.ring_s = np.zeros(2, dtype=np.int64)
-        metrics = ArrayMetrics(f.metrics.tail_start)  # the accumulators in place for _batch
-        for name in FIELDS:
-            setattr(metrics, name, getattr(f.metrics, name))
+        metrics = ArrayMetrics.of(f.metrics)  # the accumulators in place for _batch
         f.metrics = metrics
         self.met = metrics.values
         self.snap = np.zeros((capacity, len(FIELDS)))

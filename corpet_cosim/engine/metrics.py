@@ -102,9 +102,18 @@ class ArrayMetrics(Metrics):
     def __init__(self, tail_start: float) -> None:  # not the dataclass's __init__
         self.tail_start = tail_start
         self.values = np.zeros(len(FIELDS))
-        template = Metrics(tail_start)
+        self._copy(Metrics(tail_start))
+
+    @classmethod
+    def of(cls, metrics: Metrics) -> ArrayMetrics:
+        """The same accumulators, kept in an array."""
+        out = cls(metrics.tail_start)
+        out._copy(metrics)
+        return out
+
+    def _copy(self, metrics: Metrics) -> None:
         for name in FIELDS:
-            setattr(self, name, getattr(template, name))
+            setattr(self, name, getattr(metrics, name))
 
 
 for _k, _name in enumerate(FIELDS):

@@ -118,6 +118,15 @@ def set_call_tracker(tracker: Any) -> None:
     _TRACKER = tracker
 
 
+#: compiled callers pass pointers as 64-bit addresses (fmu/ccall.py)
+ADDRESSES_FIT = ctypes.sizeof(ctypes.c_void_p) == 8
+
+
+def _address(function: Any) -> int:
+    """The address of a loaded C function."""
+    return int(ctypes.cast(function, ctypes.c_void_p).value or 0)
+
+
 @dataclass(frozen=True)
 class DirectHandles:
     """An FMI 2.0 Co-Simulation plant's stepping functions and buffers for compiled callers
@@ -202,13 +211,9 @@ class Plant:
         """The direct path: raw prototypes of the three stepping functions and the buffers'
         addresses, taken once; ``step_to`` is then one frame over three C calls."""
         fn = self._fn
-
-        def address(f: Any) -> int:
-            return int(ctypes.cast(f, ctypes.c_void_p).value or 0)
-
-        self._raw_set = _RAW_REALS(address(fn["fmi2SetReal"]))
-        self._raw_get = _RAW_REALS(address(fn["fmi2GetReal"]))
-        self._raw_do_step = _RAW_DO_STEP(address(fn["fmi2DoStep"]))
+        self._raw_set = _RAW_REALS(_address(fn["fmi2SetReal"]))
+        self._raw_get = _RAW_REALS(_address(fn["fmi2GetReal"]))
+        self._raw_do_step = _RAW_DO_STEP(_address(fn["fmi2DoStep"]))
         self._in_ptr = (ctypes.addressof(self._in_vr), ctypes.addressof(self._in_val))
         self._out_ptr = (ctypes.addressof(self._out_vr), ctypes.addressof(self._out_val))
         self._step_to = self._step_direct  # type: ignore[method-assign]
@@ -217,13 +222,9 @@ class Plant:
     def direct_handles(self) -> DirectHandles | None:
         """What compiled code needs to step this plant as :meth:`_step_direct` does (the
         direct path only, else None): see :class:`DirectHandles`."""
-        if self.path != "direct" or ctypes.sizeof(ctypes.c_void_p) != 8:
+        if self.path != "direct" or not ADDRESSES_FIT:
             return None
         fn = self._fn
-
-        def address(f: Any) -> int:
-            return int(ctypes.cast(f, ctypes.c_void_p).value or 0)
-
         component: Any = self._component
         comp = int((component.value if isinstance(component, ctypes.c_void_p) else component) or 0)
         track_slot = track_time = None
@@ -232,7 +233,7 @@ class Plant:
             kind = type(self._track)
             track_slot = np.ctypeslib.as_array((ctypes.c_int32 * 1).from_address(base + kind.slot.offset))
             track_time = np.ctypeslib.as_array((ctypes.c_double * 1).from_address(base + kind.time.offset))
-        functions = [address(fn[name]) for name in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")]
+        functions = [_address(fn[name]) for name in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")]
         return DirectHandles(
             addresses=np.array([comp, *self._in_ptr, *self._out_ptr, *functions], dtype=np.uint64),
             inputs=np.ctypeslib.as_array(self._in_val),
