@@ -94,7 +94,7 @@ CHANNELS = [(k, s, r) for _, k, s, r, _ in EVENTS]
 @pytest.mark.parametrize("policy", ["periodic", "petm"])
 def test_titles_and_legends_name_the_policy(tmp_path, saved, policy):
     run = _folder(tmp_path, ["f1", "f2", "f3", "f10"], policy, EVENTS)
-    render_all(run, _report(CHANNELS))
+    render_all(run, _report(CHANNELS), parallel=False)  # the figures are inspected here
     texts = " ".join(t for fig in saved.values() for t in _texts(fig))
     if policy == "periodic":  # main: "PETM-A", "PETM-B" and "event-triggered" regardless
         assert "PETM" not in texts and "event-triggered" not in texts
@@ -106,7 +106,7 @@ def test_titles_and_legends_name_the_policy(tmp_path, saved, policy):
 
 def test_events_in_natural_order_with_drops_marked(tmp_path, saved):
     run = _folder(tmp_path, ["f1", "f2", "f3", "f10"], "petm", EVENTS)
-    render_all(run, _report(CHANNELS))
+    render_all(run, _report(CHANNELS), parallel=False)  # the figures are inspected here
     ax = saved["events"].axes[0]
     rows = [t.get_text() for t in ax.get_yticklabels()][::-1]  # top to bottom
     assert rows == [  # main: f10 before f2 (lexicographic); the leader's channel first
@@ -131,7 +131,7 @@ def test_events_in_natural_order_with_drops_marked(tmp_path, saved):
 def test_outputs_with_twenty_followers_use_a_colour_map(tmp_path, saved):
     agents = [f"f{k}" for k in range(1, 21)]
     run = _folder(tmp_path, agents, "petm", [(0.0, "observer", "leader", "f1", "delivered")])
-    render_all(run, _report([("observer", "leader", "f1")]))
+    render_all(run, _report([("observer", "leader", "f1")]), parallel=False)
     fig = saved["outputs"]
     plots = fig.axes[:3]
     for ax in plots:  # main: a 21-entry legend per axes
@@ -144,3 +144,39 @@ def test_outputs_with_twenty_followers_use_a_colour_map(tmp_path, saved):
     labels = [t.get_text() for t in fig.axes[3].get_yticklabels()]
     assert labels[0] == "f1" and "f11" in labels
     assert len(agents) > MAX_LEGEND_AGENTS
+
+
+def _rendered(run: Path, **kw: Any) -> tuple[list[str], dict[str, bytes]]:
+    written = render_all(run, _report(CHANNELS), **kw)
+    return [p.name for p in written], {p.name: p.read_bytes() for p in written}
+
+
+def test_figures_rendered_in_two_processes_are_the_same_files(tmp_path):
+    """render_all forks a child for about half of the figures: the same files, byte for
+    byte, listed in the same order as when one process renders them all."""
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    one = _rendered(_folder(tmp_path / "a", ["f1", "f2", "f3", "f10"], "petm", EVENTS), parallel=False)
+    two = _rendered(_folder(tmp_path / "b", ["f1", "f2", "f3", "f10"], "petm", EVENTS), parallel=True)
+    assert len(one[0]) >= 5 and one[0] == two[0]
+    assert one[1] == two[1]
+
+
+def test_a_failing_figure_child_leaves_its_figures_to_the_parent(tmp_path, monkeypatch):
+    import os
+
+    from corpet_cosim.report import figures
+
+    parent = os.getpid()
+    original = figures._inter_event_histograms
+
+    def only_here(*args: Any, **kwargs: Any) -> None:
+        if os.getpid() != parent:
+            raise RuntimeError("the child fails")
+        original(*args, **kwargs)
+
+    monkeypatch.setattr(figures, "_inter_event_histograms", only_here)
+    run = _folder(tmp_path, ["f1", "f2", "f3", "f10"], "petm", EVENTS)
+    names, files = _rendered(run, parallel=True)
+    assert "inter_event.png" in names and all(files.values())
+    assert names == _rendered(run, parallel=False)[0]

@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import csv
+import json
+import os
 import re
+import threading
 from collections import defaultdict
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -198,53 +202,16 @@ def _network_figure(
     save(fig, "network")
 
 
-def render_all(run_dir: Path, report: dict[str, Any]) -> list[Path]:
-    """Render every figure of a run folder into ``figures/``; return the files written."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig_dir = run_dir / "figures"
-    fig_dir.mkdir(exist_ok=True)
-    signals = read_signals(run_dir / "signals.csv")
-    events = read_events(run_dir / "events.csv")
-    agents = _agents(signals)
-    written: list[Path] = []
-    t = signals.get("t", np.zeros(0))
-    name = report.get("scenario", "")
-
-    rules = policies(run_dir)
-    colours = _agent_colours(agents, plt)
-
-    def save(fig: Any, stem: str) -> None:
-        if stem not in FIGURE_STEMS:  # prepare_run_folder removes only the figures it knows
-            raise RuntimeError(f"figure {stem!r} is not in report.folder.FIGURE_STEMS; add it there")
-        path = fig_dir / f"{stem}.png"
-        if fig.get_layout_engine() is None:
-            fig.tight_layout()
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        written.append(path)
-
-    nv = sum(1 for k in signals if k.startswith("v") and k[1:].isdigit())
-    fig, axes = plt.subplots(nv, 1, figsize=(9.5, 2.4 * nv), sharex=True, squeeze=False)
-    for k in range(nv):
-        ax = axes[k, 0]
-        ax.plot(t, signals[f"v{k + 1}"], "k", lw=2.2, label=f"leader v{k + 1}")
-        for a, colour in zip(agents, colours, strict=True):
-            ax.plot(t, signals[f"vhat{k + 1}_{a}"], lw=1, color=colour, label=f"v̂{k + 1} {a}")
-        ax.set_ylabel(f"v{k + 1}")
-        ax.grid(alpha=0.3)
-        _legend(ax, agents)
-    _agent_key(fig, axes, agents, plt)
-    axes[0, 0].set_title(
-        f"{name}: leader state and distributed-observer estimates, "
-        f"{policy_label('observer', rules['observer'])} (cf. paper Fig. 3a)"
-    )
-    axes[-1, 0].set_xlabel("time t (s)")
-    save(fig, "observer")
-
+def _event_figures(
+    events: list[dict[str, str]],
+    rules: dict[str, str | None],
+    report: dict[str, Any],
+    name: str,
+    t: np.ndarray,
+    save: Callable[[Any, str], None],
+    plt: Any,
+) -> None:
+    """The transmission instants per channel (observer and self; sensor), drops marked."""
     by_channel: dict[tuple[str, str, str], list[float]] = defaultdict(list)
     dropped: dict[tuple[str, str, str], list[float]] = defaultdict(list)
     for ev in events:
@@ -278,31 +245,140 @@ def render_all(run_dir: Path, report: dict[str, Any]) -> list[Path]:
         ax.grid(axis="x", alpha=0.3)
         save(fig, stem)
 
-    if agents:
-        fig, (ax1, ax2, ax3) = plt.subplots(3, 1, figsize=(9.5, 7.5), sharex=True)
-        ax1.plot(t, signals["y0"], "k", lw=2.2, label="leader y0")
-        for a, colour in zip(agents, colours, strict=True):
-            ax1.plot(t, signals[f"y_{a}"], lw=1, color=colour, label=f"y {a}")
-            ax2.plot(t, signals[f"e_{a}"], lw=1, color=colour, label=f"e {a}")
-            ax3.semilogy(
-                t, np.maximum(np.abs(signals[f"e_{a}"]), 1e-12), lw=1, color=colour, label=f"|e| {a}"
-            )
-        ax1.set_ylabel("output y_i")
-        ax1.set_title(f"{name}: outputs and regulation errors (cf. paper Figs. 4, 5, 7)")
-        ax2.set_ylabel("e_i = y_i − y0")
-        ax3.set_ylabel("|e_i| (log scale)")
-        ax3.set_xlabel("time t (s)")
-        for ax in (ax1, ax2, ax3):
+
+def render_all(run_dir: Path, report: dict[str, Any], *, parallel: bool | None = None) -> list[Path]:
+    """Render every figure of a run folder into ``figures/``; return the files written.
+
+    The figures are independent, so where ``os.fork`` exists and the process has a single
+    thread (``parallel=None``), a forked child renders about half of them while this
+    process renders the rest (the same files, byte for byte; ``parallel=False`` renders
+    all here). If the child fails, its figures are rendered here."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig_dir = run_dir / "figures"
+    fig_dir.mkdir(exist_ok=True)
+    signals = read_signals(run_dir / "signals.csv")
+    events = read_events(run_dir / "events.csv")
+    agents = _agents(signals)
+    written: list[Path] = []
+    t = signals.get("t", np.zeros(0))
+    name = report.get("scenario", "")
+
+    rules = policies(run_dir)
+    colours = _agent_colours(agents, plt)
+
+    def save(fig: Any, stem: str) -> None:
+        if stem not in FIGURE_STEMS:  # prepare_run_folder removes only the figures it knows
+            raise RuntimeError(f"figure {stem!r} is not in report.folder.FIGURE_STEMS; add it there")
+        path = fig_dir / f"{stem}.png"
+        if fig.get_layout_engine() is None:
+            fig.tight_layout()
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        written.append(path)
+
+    def observer_figure() -> None:
+        nv = sum(1 for k in signals if k.startswith("v") and k[1:].isdigit())
+        fig, axes = plt.subplots(nv, 1, figsize=(9.5, 2.4 * nv), sharex=True, squeeze=False)
+        for k in range(nv):
+            ax = axes[k, 0]
+            ax.plot(t, signals[f"v{k + 1}"], "k", lw=2.2, label=f"leader v{k + 1}")
+            for a, colour in zip(agents, colours, strict=True):
+                ax.plot(t, signals[f"vhat{k + 1}_{a}"], lw=1, color=colour, label=f"v̂{k + 1} {a}")
+            ax.set_ylabel(f"v{k + 1}")
             ax.grid(alpha=0.3)
             _legend(ax, agents)
-        _agent_key(fig, [ax1, ax2, ax3], agents, plt)
-        save(fig, "outputs")
+        _agent_key(fig, axes, agents, plt)
+        axes[0, 0].set_title(
+            f"{name}: leader state and distributed-observer estimates, "
+            f"{policy_label('observer', rules['observer'])} (cf. paper Fig. 3a)"
+        )
+        axes[-1, 0].set_xlabel("time t (s)")
+        save(fig, "observer")
 
-    _transmission_bars(report, name, save, plt, rules)
-    _network_figure(report, events, name, save, plt)
-    _inter_event_histograms(events, report, name, save, plt)
-    _cumulative_transmissions(events, report, name, save, plt)
-    return written
+    def output_figure() -> None:
+        if agents:
+            fig, (ax1, ax2, ax3) = plt.subplots(3, 1, figsize=(9.5, 7.5), sharex=True)
+            ax1.plot(t, signals["y0"], "k", lw=2.2, label="leader y0")
+            for a, colour in zip(agents, colours, strict=True):
+                ax1.plot(t, signals[f"y_{a}"], lw=1, color=colour, label=f"y {a}")
+                ax2.plot(t, signals[f"e_{a}"], lw=1, color=colour, label=f"e {a}")
+                ax3.semilogy(
+                    t, np.maximum(np.abs(signals[f"e_{a}"]), 1e-12), lw=1, color=colour, label=f"|e| {a}"
+                )
+            ax1.set_ylabel("output y_i")
+            ax1.set_title(f"{name}: outputs and regulation errors (cf. paper Figs. 4, 5, 7)")
+            ax2.set_ylabel("e_i = y_i − y0")
+            ax3.set_ylabel("|e_i| (log scale)")
+            ax3.set_xlabel("time t (s)")
+            for ax in (ax1, ax2, ax3):
+                ax.grid(alpha=0.3)
+                _legend(ax, agents)
+            _agent_key(fig, [ax1, ax2, ax3], agents, plt)
+            save(fig, "outputs")
+
+    jobs: list[Callable[[], None]] = [
+        observer_figure,
+        lambda: _event_figures(events, rules, report, name, t, save, plt),
+        output_figure,
+        lambda: _transmission_bars(report, name, save, plt, rules),
+        lambda: _network_figure(report, events, name, save, plt),
+        lambda: _inter_event_histograms(events, report, name, save, plt),
+        lambda: _cumulative_transmissions(events, report, name, save, plt),
+    ]
+    #: rendered by the child: about half of the drawing time (measured on the paper scenario)
+    child_jobs = {1, 2, 5}
+    if parallel is None:
+        parallel = hasattr(os, "fork") and threading.active_count() == 1
+    return _run_jobs(jobs, child_jobs if parallel else set(), written)
+
+
+def _run_jobs(jobs: list[Callable[[], None]], child_jobs: set[int], written: list[Path]) -> list[Path]:
+    """Run the figure jobs, those in ``child_jobs`` in a forked child; return the files in
+    job order. Each job appends what it saves to ``written``."""
+    done: dict[int, list[Path]] = {}
+    pid, reader = -1, -1
+    if child_jobs:
+        reader, writer = os.pipe()
+        pid = os.fork()
+        if pid == 0:  # the child: its jobs, then the files each wrote, as JSON, and out
+            code = 1
+            try:
+                os.close(reader)
+                for k in sorted(child_jobs):
+                    start = len(written)
+                    jobs[k]()
+                    done[k] = written[start:]
+                with os.fdopen(writer, "w") as fh:
+                    json.dump({str(k): [str(p) for p in v] for k, v in done.items()}, fh)
+                code = 0
+            finally:
+                os._exit(code)
+        os.close(writer)
+    for k, job in enumerate(jobs):
+        if k not in child_jobs:
+            start = len(written)
+            job()
+            done[k] = written[start:]
+    if child_jobs:
+        with os.fdopen(reader) as fh:
+            text = fh.read()
+        _, status = os.waitpid(pid, 0)
+        try:
+            sent = json.loads(text) if status == 0 else {}
+        except json.JSONDecodeError:
+            sent = {}
+        for k in sorted(child_jobs):
+            if str(k) in sent:
+                done[k] = [Path(p) for p in sent[str(k)]]
+            else:  # the child failed: render its figures here
+                start = len(written)
+                jobs[k]()
+                done[k] = written[start:]
+    return [path for k in range(len(jobs)) for path in done[k]]
 
 
 # ---------------------------------------------------- figures of the triggering rules
