@@ -185,3 +185,19 @@ def test_array_metrics_accumulate_as_metrics_do():
     assert plain.tail_samples == 200 and plain.settle_candidate is not None
     copy = ArrayMetrics.of(plain)
     assert [getattr(copy, n) for n in FIELDS] == [getattr(plain, n) for n in FIELDS]
+
+
+@pytest.mark.parametrize(
+    ("model", "message"),
+    [
+        ("x + 0.1*sin(x) + sqrt(x + 0.9)", "the control input is not finite"),
+        ("x + 0.1*sin(x) + 0.01/(x + 1.2)", "ZeroDivisionError"),
+    ],
+)
+def test_a_control_law_failing_for_the_second_of_a_pair_fails_that_follower(paper, model, message):
+    """The group's control pass predicts two followers in one loop (f3 with f4): when f4's
+    law fails at t = 0 (its plant starts at x = -1.2), the error names f4 at that instant and
+    the other followers' metrics are those of the Python path."""
+    loaded = load_scenario(SCENARIOS / "paper_matched_delay.yaml", {"followers.defaults.model": model})
+    _, _, error = _assert_identical(loaded, stop=1.0, expect_error=True)
+    assert "agent f4" in str(error) and message in str(error) and "t = 0 s" in str(error)

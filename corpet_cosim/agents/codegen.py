@@ -226,7 +226,7 @@ def _filter_step(x_hat, h, v, S, F, u_delayed, innovation):
 
 # status codes of _batch (engine/compiled_control.py turns them into the Python path's errors)
 BATCH = """
-def _batch(ts, y0s, V, dist, values, half0, full0, half1, full1, signs, S_hat, dS, v_hat, ofl,
+def _batch(ts, y0s, V, dist, XS, SS, VS, values, half0, full0, half1, full1, signs, S_hat, dS, v_hat, ofl,
            x, hist, params, F, K, ring_t, ring_v, ring_s, S, v0, met, snap,
            addr, in_val, out_val, pst, track_i, track_t, ipar, fpar, status):
     # addr = (component, input refs, input values, output refs, output values, fmi2SetReal,
@@ -234,7 +234,9 @@ def _batch(ts, y0s, V, dist, values, half0, full0, half1, full1, signs, S_hat, d
     # ipar = (first tick, period, D ticks, n_in, n_out, tracker slot, instants, with a
     # disturbance: dist[k] its value at instant k, input 1);
     # fpar = (divergence limit, dt, tail start, u applied, last output, settling band);
-    # pst = (plant time, inputs dirty); met: the metrics (NaN: none yet). With instants < 0:
+    # pst = (plant time, inputs dirty); met: the metrics (NaN: none yet). ipar[8] = 1: the
+    # state pass (no control law: x, S_hat, v_hat of instant k into XS[k], SS[k], VS[k]; it
+    # needs D > (instants - 1) periods, so that its releases were all pushed before). With instants < 0:
     # only the leader's states V[k] = expm(S t_k) v0 at the -instants given (Simulation.leader_state)
     if ipar[6] < 0:
         for k in range(-ipar[6]):
@@ -305,21 +307,27 @@ def _batch(ts, y0s, V, dist, values, half0, full0, half1, full1, signs, S_hat, d
         if abs(y) > limit:
             status[0] = 6
             return S_hat, v_hat
-        U, _ = _control(x, hist, params, S_hat, v_hat, F, K)
-        head = int(params[0])
-        hist[head] = U
-        params[0] = (head + 1) % cap
-        fpar[4] = U
-        if not math.isfinite(U):
-            status[0] = 7
-            return S_hat, v_hat
-        # the actuator delay line: U released delay ticks later (network/delayline.py)
-        end = ring_s[0] + ring_s[1]
-        if end >= rcap:
-            end -= rcap
-        ring_t[end] = tick + delay
-        ring_v[end] = U
-        ring_s[1] += 1
+        if ipar[8] == 0:
+            U, _ = _control(x, hist, params, S_hat, v_hat, F, K)
+            head = int(params[0])
+            hist[head] = U
+            params[0] = (head + 1) % cap
+            fpar[4] = U
+            if not math.isfinite(U):
+                status[0] = 7
+                return S_hat, v_hat
+            # the actuator delay line: U released delay ticks later (network/delayline.py)
+            end = ring_s[0] + ring_s[1]
+            if end >= rcap:
+                end -= rcap
+            ring_t[end] = tick + delay
+            ring_v[end] = U
+            ring_s[1] += 1
+        else:  # the state pass: U_i(t_k) comes later from _controls, for the whole group
+            for j in range(n):
+                XS[k, j] = x[j]
+            SS[k] = S_hat
+            VS[k] = v_hat
         if tick >= delay:
             while ring_s[1] > 0 and ring_t[ring_s[0]] <= tick:
                 fpar[3] = ring_v[ring_s[0]]
@@ -357,6 +365,112 @@ def _batch(ts, y0s, V, dist, values, half0, full0, half1, full1, signs, S_hat, d
         for j in range(met.shape[0]):
             snap[k, j] = met[j]
     return S_hat, v_hat
+"""
+
+
+# the control law of a group's followers at the instants of a state pass
+# (engine/compiled_control.py)
+CONTROLS = """
+def _controls(XS, SS, VS, hist, params, F, K, ring_t, ring_v, ring_s, last, lim, tick0, period,
+              delay, status):
+    # follower g at instant k < lim[g]: U = K (P(1) - X*) + R (as _control), into its history and
+    # delay line; two neighbours in the group with the same window share one predictor loop
+    G = XS.shape[0]
+    n = XS.shape[2]
+    cap = hist.shape[1]
+    rcap = ring_t.shape[1]
+    kmax = 0
+    for g in range(G):
+        kmax = max(kmax, lim[g])
+    for k in range(kmax):
+        tick = tick0 + k * period
+        g = 0
+        while g < G:
+            if k >= lim[g]:
+                g += 1
+                continue
+            pair = g + 1 < G and k < lim[g + 1]
+            for j in range(1, 4):
+                pair = pair and params[g, j] == params[g + 1, j]
+            status[1] = k
+            status[2] = g
+            if pair:
+                status[0] = -2
+                Pa, Pb = _predict_pair(XS[g, k], hist[g], int(params[g, 0]), XS[g + 1, k], hist[g + 1],
+                                       int(params[g + 1, 0]), int(params[g, 1]), params[g, 2], params[g, 3])
+                status[0] = 0
+                members = 2
+            else:
+                Pa = _predict(XS[g, k], hist[g], int(params[g, 0]), int(params[g, 1]), params[g, 2],
+                              params[g, 3])
+                Pb = Pa
+                members = 1
+            for m in range(members):
+                f = g + m
+                status[2] = f
+                P1 = Pa if m == 0 else Pb
+                D_hat = params[f, 4]
+                S = SS[f, k]
+                v = VS[f, k]
+                if D_hat > 0.0:
+                    vp = expm_apply(S * D_hat, v)
+                else:
+                    vp = v.copy()
+                X, U = _reference(vp, S, F)
+                for j in range(n):
+                    U += K[f, j] * (P1[j] - X[j])
+                head = int(params[f, 0])
+                hist[f, head] = U
+                params[f, 0] = (head + 1) % cap
+                last[f] = U
+                if not math.isfinite(U):
+                    status[0] = 7
+                    return
+                end = ring_s[f, 0] + ring_s[f, 1]
+                if end >= rcap:
+                    end -= rcap
+                ring_t[f, end] = tick + delay[f]
+                ring_v[f, end] = U
+                ring_s[f, 1] += 1
+            g += members
+"""
+
+# two predictions in one loop (their windows have the same length): for a scalar model the
+# steps interleave, so the two chains of sin/cos/... calls overlap; else one after the other
+PREDICT_PAIR_SCALAR = """
+def _predict_pair(xa0, hista, heada, xb0, histb, headb, count, first, dt):
+    cap = hista.shape[0]
+    xa = xa0[0]
+    xb = xb0[0]
+    ia = heada - count
+    if ia < 0:
+        ia += cap
+    ib = headb - count
+    if ib < 0:
+        ib += cap
+    h = first
+    for _ in range(count):
+        ua = hista[ia]
+        ub = histb[ib]
+        ia += 1
+        if ia == cap:
+            ia = 0
+        ib += 1
+        if ib == cap:
+            ib = 0
+        xa = _step1_{scheme}(xa, ua, h)
+        xb = _step1_{scheme}(xb, ub, h)
+        h = dt
+    outa = np.empty(1)
+    outa[0] = xa
+    outb = np.empty(1)
+    outb[0] = xb
+    return outa, outb
+"""
+
+PREDICT_PAIR_VECTOR = """
+def _predict_pair(xa0, hista, heada, xb0, histb, headb, count, first, dt):
+    return _predict(xa0, hista, heada, count, first, dt), _predict(xb0, histb, headb, count, first, dt)
 """
 
 
@@ -468,4 +582,6 @@ def generate(model: ControllerModel, scheme: str) -> str:
     if model.n == 1:
         parts.append(FILTER_STEP)
     parts.append(BATCH)
+    pair = PREDICT_PAIR_SCALAR.replace("{scheme}", scheme) if model.n == 1 else PREDICT_PAIR_VECTOR
+    parts += [pair, CONTROLS]
     return module_source(parts, model.summary(scheme))

@@ -223,6 +223,8 @@ class CompiledModel:
     source: str
     #: ``_batch``: a follower's run of control instants (``engine/compiled_control.py``)
     batch: Callable[..., Any] | None = None
+    #: ``_controls``: the control law of a group at the instants of a state pass
+    controls: Callable[..., Any] | None = None
 
 
 _COMPILED: dict[str, CompiledModel] = {}
@@ -304,6 +306,7 @@ def compile_model(model: ControllerModel, scheme: str) -> CompiledModel:
             filter_step=namespace.get("_filter_step"),
             source=source,
             batch=namespace.get("_batch"),
+            controls=namespace.get("_controls"),
         )
         _COMPILED[name] = compiled
     return compiled

@@ -108,7 +108,7 @@ class CompiledFollower:
         self.snap = np.zeros((capacity, len(FIELDS)))
         self.pst = np.zeros(2)
         self.ipar = np.array(
-            [0, per, f.delay_ticks, len(handles.inputs), len(handles.outputs), handles.slot, 0, 0],
+            [0, per, f.delay_ticks, len(handles.inputs), len(handles.outputs), handles.slot, 0, 0, 0],
             dtype=np.int64,
         )
         self.fpar = np.array([limit, sim.sc.time.control_period, f.metrics.tail_start, 0.0, 0.0, SETTLE_BAND])
@@ -116,6 +116,13 @@ class CompiledFollower:
         if f.disturbance is not None:
             self.ipar[7] = 1
         self.dist = np.zeros(capacity)
+        nv = sim.nv
+        #: the state pass's x, S_hat, v_hat per instant (views of the group's arrays when it
+        #: runs in two passes: CompiledGroup)
+        self.XS = np.zeros((1, f.n))
+        self.SS = np.zeros((1, nv, nv))
+        self.VS = np.zeros((1, nv))
+        self.pre = np.zeros(len(FIELDS))  # the metrics before the current call
         dummy = np.zeros(1)
         self.track_slot = (
             handles.track_slot if handles.track_slot is not None else np.zeros(1, dtype=np.int32)
@@ -134,8 +141,18 @@ class CompiledFollower:
         line._queue.clear()
         self.fpar[3] = line.current
 
-    def run(self, tick0: int, count: int, ts: Array, y0s: Array, V: Array, h1: float | None) -> None:
-        """Instants tick0 + k·period, k < count; raises :class:`_InstantError`."""
+    def run(
+        self,
+        tick0: int,
+        count: int,
+        ts: Array,
+        y0s: Array,
+        V: Array,
+        h1: float | None,
+        state_pass: bool = False,
+    ) -> None:
+        """Instants tick0 + k·period, k < count (``state_pass``: without the control law, whose
+        inputs go to ``XS``, ``SS``, ``VS``); raises :class:`_InstantError`."""
         f = self.f
         failed: _InstantError | None = None
         if f.disturbance is not None:  # d(t_k), evaluated in Python as the Python path does
@@ -161,18 +178,20 @@ class CompiledFollower:
         ipar = self.ipar
         ipar[0] = tick0
         ipar[6] = count
+        ipar[8] = 1 if state_pass else 0
         fpar = self.fpar
         fpar[3] = f.u_applied
         fpar[4] = ctl.last_output
         met = self.met
+        self.pre[:] = met
         status = self.status
         status[:] = 0
         h = self.handles
         error: BaseException | None = None
         try:
             S_hat, v_hat = self.batch(
-                ts, y0s, V, self.dist, obs._values, half0, full0, half1, full1, obs._signs,
-                obs.S_hat, obs._dS, obs.v_hat, ofl, f.x, ctl._hist, params, ctl.F, ctl.K,
+                ts, y0s, V, self.dist, self.XS, self.SS, self.VS, obs._values, half0, full0, half1,
+                full1, obs._signs, obs.S_hat, obs._dS, obs.v_hat, ofl, f.x, ctl._hist, params, ctl.F, ctl.K,
                 self.ring_t, self.ring_v, self.ring_s, self.S, self.v0, met, self.snap, h.addresses,
                 h.inputs, h.outputs, pst, self.track_slot, self.track_time, ipar, fpar, status,
             )  # fmt: skip
@@ -202,7 +221,8 @@ class CompiledFollower:
         ipar[6] = -len(ts)
         obs = self.f.observer
         self.batch(
-            ts, ts, V, self.dist, obs._values, _NOTHING, _NOTHING, _NOTHING, _NOTHING, obs._signs,
+            ts, ts, V, self.dist, self.XS, self.SS, self.VS, obs._values, _NOTHING, _NOTHING,
+            _NOTHING, _NOTHING, obs._signs,
             obs.S_hat, obs._dS, obs.v_hat, self.ofl, self.f.x, self.ctl._hist, self.ctl._params,
             self.ctl.F, self.ctl.K,
             self.ring_t, self.ring_v, self.ring_s, self.S, self.v0, self.met, self.snap,
@@ -242,9 +262,9 @@ class CompiledFollower:
             return build.divergence_error(f.name, plant, float(f.x[0]), float(self.fpar[0]), t)
         return build.input_error(f.name, t)
 
-    def restore(self, k: int) -> None:
-        """The metrics as they were after instant k of the last call."""
-        self.met[:] = self.snap[k]
+    def restore(self, instants: int) -> None:
+        """The metrics as they were after the first ``instants`` instants of the last call."""
+        self.met[:] = self.snap[instants - 1] if instants > 0 else self.pre
 
 
 class CompiledGroup:
@@ -258,6 +278,58 @@ class CompiledGroup:
         ]
         self.period = sim.tb.ticks(sim.sc.time.control_period)
         self.max_step = sim.sc.observer.max_step
+        self.two_pass = self._stack()
+
+    def _stack(self) -> bool:
+        """Two passes per call when the followers share one compiled model and history length
+        and every delay is positive: a state pass per follower, then ``_controls`` for the
+        group, which runs the predictions of two followers in one loop (their ``sin`` calls
+        overlap). Their controller histories, parameters and delay lines become rows of the
+        group's arrays. False: one pass per follower."""
+        members = self.members
+        if len(members) < 2:
+            return False
+        first = members[0]
+        controls = first.ctl.model.compiled.controls
+        if controls is None or any(
+            m.batch is not first.batch or m.ctl._cap != first.ctl._cap or m.f.delay_ticks <= 0
+            for m in members
+        ):
+            return False
+        self.controls = controls
+        G = len(members)
+        nv = self.sim.nv
+        n = first.f.n
+        width = max(m.ring_t.shape[0] for m in members)
+        self.hist = np.zeros((G, first.ctl._cap))
+        self.params = np.zeros((G, 5))
+        self.K = np.zeros((G, n))
+        self.ring_t = np.zeros((G, width), dtype=np.int64)
+        self.ring_v = np.zeros((G, width))
+        self.ring_s = np.zeros((G, 2), dtype=np.int64)
+        self.XS = np.zeros((G, self.capacity, n))
+        self.SS = np.zeros((G, self.capacity, nv, nv))
+        self.VS = np.zeros((G, self.capacity, nv))
+        self.last = np.zeros(G)
+        self.lim = np.zeros(G, dtype=np.int64)
+        self.delays = np.array([m.f.delay_ticks for m in members], dtype=np.int64)
+        self.status = np.zeros(3, dtype=np.int64)
+        for g, m in enumerate(members):
+            ctl = m.ctl
+            self.hist[g] = ctl._hist
+            ctl._hist = self.hist[g]
+            self.params[g] = ctl._params
+            ctl._params = self.params[g]
+            self.K[g] = ctl.K
+            size = m.ring_t.shape[0]
+            if m.ring_s[1] > 0:  # pragma: no cover - built before any instant ran: empty
+                raise RuntimeError("a delay line with queued values cannot be restacked")
+            self.ring_t[g, :size] = m.ring_t
+            m.ring_t, m.ring_v, m.ring_s = self.ring_t[g], self.ring_v[g], self.ring_s[g]
+            m.XS, m.SS, m.VS = self.XS[g], self.SS[g], self.VS[g]
+        #: at most this many instants a call: a state pass's releases were pushed before it
+        self.max_state = min((m.f.delay_ticks - 1) // self.period + 1 for m in members)
+        return True
 
     def horizon(self, tick: int) -> int:
         """How many control instants from ``tick`` run before any other process acts: up
@@ -295,6 +367,8 @@ class CompiledGroup:
         """Run the control instants from ``tick`` to the horizon; return how many ran."""
         sim = self.sim
         count = self.horizon(tick)
+        if self.two_pass:
+            count = min(count, self.max_state)
         period = self.period
         ts = np.multiply(tick + period * np.arange(count, dtype=np.int64), sim.tb.tick, dtype=np.float64)
         count, h1 = self._regular_step(ts, count)
@@ -304,24 +378,78 @@ class CompiledGroup:
         sim._leader_cache = (tick + (count - 1) * period, V[count - 1].copy())
         F = sim.F
         y0s = np.array([float(F @ V[k]) for k in range(count)])
+        two_pass = self.two_pass
+        ran = [0] * len(self.members)
         best: tuple[int, int, BaseException] | None = None
         for p, member in enumerate(self.members):
             limit = count if best is None else best[0]
             if limit == 0:
                 continue
             try:
-                member.run(tick, limit, ts, y0s, V, h1)
+                member.run(tick, limit, ts, y0s, V, h1, state_pass=two_pass)
+                ran[p] = limit
             except _InstantError as failure:
+                ran[p] = failure.k
                 best = (failure.k, p, failure.error)
+        if two_pass:
+            best = self._controls_pass(tick, ts, ran, best)
         if best is None:
             sim.time = float(ts[count - 1])
             return count
         k, failed, error = best
-        for p in range(failed):
-            self.members[p].restore(k)
+        for p, member in enumerate(self.members):  # the Python path's metrics at its failure
+            upto = k + 1 if p < failed else k
+            if ran[p] > upto:
+                member.restore(upto)
         if k > 0:
             sim.time = float(ts[k - 1])
         raise error
+
+    def _controls_pass(
+        self, tick: int, ts: Array, ran: list[int], best: tuple[int, int, BaseException] | None
+    ) -> tuple[int, int, BaseException] | None:
+        """The control law of every follower at the instants its state pass ran, up to the
+        first failure (instant, follower) of either pass; returns that failure, if any."""
+        members = self.members
+        lim = self.lim
+        for p in range(len(members)):
+            if best is None:
+                lim[p] = ran[p]
+            else:
+                lim[p] = min(ran[p], best[0] + 1 if p < best[1] else best[0])
+            self.last[p] = members[p].ctl.last_output
+        status = self.status
+        status[:] = 0
+        failure: tuple[int, int, BaseException] | None = None
+        try:
+            self.controls(
+                self.XS, self.SS, self.VS, self.hist, self.params, self.sim.F, self.K, self.ring_t,
+                self.ring_v, self.ring_s, self.last, lim, tick, self.period, self.delays, status,
+            )  # fmt: skip
+            if status[0] == 7:
+                k, g = int(status[1]), int(status[2])
+                failure = (k, g, build.input_error(members[g].f.name, float(ts[k])))
+        except (ArithmeticError, ValueError) as exc:  # a model evaluated outside its domain
+            k, g = int(status[1]), int(status[2])
+            if status[0] == -2 and not self._fails_alone(g, k):
+                g += 1  # the pair's second prediction failed
+            failure = (k, g, build.model_error(exc, members[g].f.name, float(ts[k])))
+        for p, member in enumerate(members):
+            member.ctl._head = int(self.params[p, 0])
+            member.ctl.last_output = float(self.last[p])
+        return failure if failure is not None else best
+
+    def _fails_alone(self, g: int, k: int) -> bool:
+        """Whether follower g's prediction at instant k fails by itself (which of a pair did)."""
+        ctl = self.members[g].ctl
+        params = self.params[g]
+        try:
+            ctl.model.compiled.predict(
+                self.XS[g, k], self.hist[g], int(params[0]), int(params[1]), params[2], params[3]
+            )
+        except (ArithmeticError, ValueError):
+            return True
+        return False
 
 
 def _warmup_args(n: int, nv: int) -> tuple[Any, ...]:
@@ -329,9 +457,10 @@ def _warmup_args(n: int, nv: int) -> tuple[Any, ...]:
     f8 = np.zeros
     i8 = np.zeros(2, dtype=np.int64)
     props = np.zeros((1, nv, nv))
-    ipar = np.zeros(8, dtype=np.int64)  # instants = 0: returns at once
+    ipar = np.zeros(9, dtype=np.int64)  # instants = 0: returns at once
     return (
-        f8(1), f8(1), f8((1, nv)), f8(1), f8((1, nv)), props, props, props, props, f8(1),
+        f8(1), f8(1), f8((1, nv)), f8(1), f8((1, n)), f8((1, nv, nv)), f8((1, nv)),
+        f8((1, nv)), props, props, props, props, f8(1),
         f8((nv, nv)), f8((nv, nv)), f8(nv), f8(3), f8(n), f8(2), f8(5), f8(nv), f8(n),
         i8.copy(), f8(2), i8.copy(), f8((nv, nv)), f8(nv), f8(len(FIELDS)), f8((1, len(FIELDS))),
         np.zeros(8, dtype=np.uint64), f8(1), f8(n), f8(2), np.zeros(1, dtype=np.int32), f8(1),
