@@ -15,7 +15,9 @@ One generated module per model (and predictor scheme) holds, each compiled with 
   between (docs/engine.md, "Compiled control"): its observer steps, the plant FMU's
   ``fmi2SetReal``/``fmi2DoStep``/``fmi2GetReal`` called through their C addresses, the
   control law, the actuator delay line and the metrics — the same operations in the same
-  order as the engine's Python path (``engine/simulation.py``, ``_control_step``).
+  order as the engine's Python path (``engine/simulation.py``, ``_control_step``); with
+  ``ipar[8] = 1`` its state pass, and ``_controls`` (with ``_predict_pair``): the control
+  law of a group at the instants of a state pass (docs/engine.md, "Compiled control").
 
 ``kernels.compile_model`` caches the module on disk; SymPy is imported only here, and
 only for a strict-feedback model whose module is not cached yet.
