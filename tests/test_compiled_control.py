@@ -156,11 +156,15 @@ def test_preloading_gives_the_kernels_of_a_real_run(paper):
     compiled_control.preload(loaded)
     sim = Simulation(loaded, stop=0.05)
     sim.run()
-    batch = sim.followers["f1"].controller.model.compiled.batch
+    compiled = sim.followers["f1"].controller.model.compiled
     sim.close()
-    assert len(batch.signatures) == 1
+    assert len(compiled.batch.signatures) == 1
     warm_types = tuple(numba.typeof(a) for a in compiled_control._warmup_args(1, 2))
-    assert batch.signatures[0] == warm_types
+    assert compiled.batch.signatures[0] == warm_types
+    # the group's control law (two passes), which preload loads too
+    assert len(compiled.controls.signatures) == 1
+    warm_types = tuple(numba.typeof(a) for a in compiled_control.controls_warmup_args(1, 2))
+    assert compiled.controls.signatures[0] == warm_types
 
 
 @pytest.mark.pure

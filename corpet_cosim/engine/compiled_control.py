@@ -468,9 +468,20 @@ def _warmup_args(n: int, nv: int) -> tuple[Any, ...]:
     )  # fmt: skip
 
 
+def controls_warmup_args(n: int, nv: int) -> tuple[Any, ...]:
+    """Arguments of ``_controls`` with the types of a real call and no instant to run."""
+    f8 = np.zeros
+    i8 = np.zeros
+    return (
+        f8((2, 1, n)), f8((2, 1, nv, nv)), f8((2, 1, nv)), f8((2, 2)), f8((2, 5)), f8(nv), f8((2, n)),
+        i8((2, 2), dtype=np.int64), f8((2, 2)), i8((2, 2), dtype=np.int64), f8(2), i8(2, dtype=np.int64),
+        0, 1, i8(2, dtype=np.int64), i8(3, dtype=np.int64),
+    )  # fmt: skip
+
+
 def preload(loaded: Any) -> None:
     """Load (or compile) in this process the kernels a run of ``loaded`` calls, without
-    running anything: the model modules' ``_batch`` and the shared kernels. A sweep worker
+    running anything: the model modules' ``_batch`` and ``_controls`` and the shared kernels. A sweep worker
     does this once per model, so that the supervised child of each point inherits them
     instead of loading them again (docs/engine.md). No FMU is touched."""
     from corpet_cosim.agents import warm
@@ -488,3 +499,6 @@ def preload(loaded: Any) -> None:
         batch = model.compiled.batch
         if batch is not None:
             batch(*_warmup_args(n, nv))
+        controls = model.compiled.controls
+        if controls is not None:
+            controls(*controls_warmup_args(n, nv))
