@@ -186,15 +186,9 @@ class CompiledFollower:
         self.pre[:] = met
         status = self.status
         status[:] = 0
-        h = self.handles
         error: BaseException | None = None
         try:
-            S_hat, v_hat = self.batch(
-                ts, y0s, V, self.dist, self.XS, self.SS, self.VS, obs._values, half0, full0, half1,
-                full1, obs._signs, obs.S_hat, obs._dS, obs.v_hat, ofl, f.x, ctl._hist, params, ctl.F, ctl.K,
-                self.ring_t, self.ring_v, self.ring_s, self.S, self.v0, met, self.snap, h.addresses,
-                h.inputs, h.outputs, pst, self.track_slot, self.track_time, ipar, fpar, status,
-            )  # fmt: skip
+            S_hat, v_hat = self._batch(ts, y0s, V, (half0, full0, half1, full1))
             obs.S_hat = S_hat
             obs.v_hat = v_hat
         except (ArithmeticError, ValueError) as exc:  # a model evaluated outside its domain
@@ -219,17 +213,22 @@ class CompiledFollower:
         ipar = self.ipar
         saved = ipar[6]
         ipar[6] = -len(ts)
-        obs = self.f.observer
-        self.batch(
-            ts, ts, V, self.dist, self.XS, self.SS, self.VS, obs._values, _NOTHING, _NOTHING,
-            _NOTHING, _NOTHING, obs._signs,
-            obs.S_hat, obs._dS, obs.v_hat, self.ofl, self.f.x, self.ctl._hist, self.ctl._params,
-            self.ctl.F, self.ctl.K,
-            self.ring_t, self.ring_v, self.ring_s, self.S, self.v0, self.met, self.snap,
-            self.handles.addresses, self.handles.inputs, self.handles.outputs, self.pst,
-            self.track_slot, self.track_time, ipar, self.fpar, self.status,
-        )  # fmt: skip
+        self._batch(ts, ts, V, (_NOTHING, _NOTHING, _NOTHING, _NOTHING))
         ipar[6] = saved
+
+    def _batch(self, ts: Array, y0s: Array, V: Array, props: tuple[Array, Array, Array, Array]) -> Any:
+        """One call of ``_batch`` on this follower's arrays (``ipar`` says what it does)."""
+        f = self.f
+        obs = f.observer
+        ctl = self.ctl
+        h = self.handles
+        return self.batch(
+            ts, y0s, V, self.dist, self.XS, self.SS, self.VS, obs._values, *props, obs._signs,
+            obs.S_hat, obs._dS, obs.v_hat, self.ofl, f.x, ctl._hist, ctl._params, ctl.F, ctl.K,
+            self.ring_t, self.ring_v, self.ring_s, self.S, self.v0, self.met, self.snap, h.addresses,
+            h.inputs, h.outputs, self.pst, self.track_slot, self.track_time, self.ipar, self.fpar,
+            self.status,
+        )  # fmt: skip
 
     def _disturbances(self, ts: Array, count: int) -> tuple[int, _InstantError | None]:
         """Fill ``dist`` for the instants; at a failing evaluation, the instants before it

@@ -97,6 +97,18 @@ def _attrs(**kw: object) -> str:
     return " ".join(f"{k}={quoteattr(str(v))}" for k, v in kw.items() if v is not None)
 
 
+def _variable(v: SourceVariable) -> dict[str, object]:
+    """The attributes FMI 2.0 and 3.0 share for a variable, in their order."""
+    return {
+        "name": v.name,
+        "valueReference": v.vr,
+        "causality": v.causality,
+        "variability": v.variability,
+        "initial": v.initial,
+        "description": v.description or None,
+    }
+
+
 def fmi2_xml(model: SourceModel) -> str:
     """The FMI 2.0 ``modelDescription.xml`` (sources listed for both interfaces)."""
     index = {v.vr: k + 1 for k, v in enumerate(model.variables)}
@@ -127,14 +139,7 @@ def fmi2_xml(model: SourceModel) -> str:
             derivative=None if v.derivative_of is None else index[v.derivative_of],
             unit=v.unit,
         )
-        head = _attrs(
-            name=v.name,
-            valueReference=v.vr,
-            causality=v.causality,
-            variability=v.variability,
-            initial=v.initial,
-            description=v.description or None,
-        )
+        head = _attrs(**_variable(v))
         lines.append(f"    <ScalarVariable {head}><Real {real}/></ScalarVariable>")
     lines += ["  </ModelVariables>", "  <ModelStructure>", "    <Outputs>"]
     lines += [f'      <Unknown index="{index[v.vr]}" dependencies=""/>' for v in model.outputs]
@@ -167,12 +172,7 @@ def fmi3_xml(model: SourceModel) -> str:
     ]
     for v in model.variables:
         attrs = _attrs(
-            name=v.name,
-            valueReference=v.vr,
-            causality=v.causality,
-            variability=v.variability,
-            initial=v.initial,
-            description=v.description or None,
+            **_variable(v),
             start=None if v.start is None or v.initial == "calculated" else _fmt(v.start),
             derivative=v.derivative_of,
             unit=v.unit,
