@@ -205,3 +205,54 @@ def test_a_control_law_failing_for_the_second_of_a_pair_fails_that_follower(pape
     loaded = load_scenario(SCENARIOS / "paper_matched_delay.yaml", {"followers.defaults.model": model})
     _, _, error = _assert_identical(loaded, stop=1.0, expect_error=True)
     assert "agent f4" in str(error) and message in str(error) and "t = 0 s" in str(error)
+
+
+def _count_calls(monkeypatch):
+    calls = []
+    run = compiled_control.CompiledGroup.run
+
+    def counted(self, tick):
+        ran = run(self, tick)
+        calls.append((tick, ran))
+        return ran
+
+    monkeypatch.setattr(compiled_control.CompiledGroup, "run", counted)
+    return calls
+
+
+def test_record_instants_do_not_end_a_compiled_call(paper, monkeypatch):
+    """Rows every 2 ms: a call keeps the rows of the record instants it runs (two passes),
+    so only the sampling instants (every 10 ms in the paper scenario) end a call — 100
+    calls in 1 s, each of 10 instants — and the rows are those of the Python path."""
+    loaded = load_scenario(SCENARIOS / "paper_matched_delay.yaml", {"time.record_interval": 0.002})
+    calls = _count_calls(monkeypatch)
+    _, c, _ = _assert_identical(loaded, stop=1.0)
+    assert calls == [(k * 10_000, 10) for k in range(100)]  # (first tick, instants) per call
+    assert len(c.signals["t"]) == 501
+
+
+def test_rows_before_a_failure_inside_a_call_are_recorded(paper, monkeypatch):
+    """A follower diverging inside a call that ran past record instants: their rows are
+    written before the error ends the run (``Simulation.record_before``), as the Python
+    path writes them."""
+    loaded = load_scenario(
+        SCENARIOS / "paper_matched_delay.yaml",
+        {
+            "followers.agents.f2.gain": 3,
+            "followers.agents.f2.divergence_limit": 50,
+            "time.record_interval": 0.002,
+        },
+    )
+    written = []
+    record_before = Simulation.record_before
+
+    def spied(self, tick):
+        before = self._record_next
+        record_before(self, tick)
+        written.append((before, self._record_next))
+
+    monkeypatch.setattr(Simulation, "record_before", spied)
+    _, c, error = _assert_identical(loaded, stop=4.0, expect_error=True)
+    assert "agent f2" in str(error)
+    assert len(written) == 1 and written[0][1] > written[0][0]  # rows this call had kept
+    assert c.signals["t"][-1] == pytest.approx(written[0][1] * 1e-6 - 0.002)

@@ -228,7 +228,7 @@ def _filter_step(x_hat, h, v, S, F, u_delayed, innovation):
 
 # status codes of _batch (engine/compiled_control.py turns them into the Python path's errors)
 BATCH = """
-def _batch(ts, y0s, V, dist, XS, SS, VS, values, half0, full0, half1, full1, signs, S_hat, dS, v_hat, ofl,
+def _batch(ts, y0s, V, dist, XS, SS, VS, UA, values, half0, full0, half1, full1, signs, S_hat, dS, v_hat, ofl,
            x, hist, params, F, K, ring_t, ring_v, ring_s, S, v0, met, snap,
            addr, in_val, out_val, pst, track_i, track_t, ipar, fpar, status):
     # addr = (component, input refs, input values, output refs, output values, fmi2SetReal,
@@ -237,8 +237,9 @@ def _batch(ts, y0s, V, dist, XS, SS, VS, values, half0, full0, half1, full1, sig
     # disturbance: dist[k] its value at instant k, input 1);
     # fpar = (divergence limit, dt, tail start, u applied, last output, settling band);
     # pst = (plant time, inputs dirty); met: the metrics (NaN: none yet). ipar[8] = 1: the
-    # state pass (no control law: x, S_hat, v_hat of instant k into XS[k], SS[k], VS[k]; it
-    # needs D > (instants - 1) periods, so that its releases were all pushed before). With instants < 0:
+    # state pass (no control law: x, S_hat, v_hat of instant k into XS[k], SS[k], VS[k] and the
+    # applied input after it into UA[k]; it needs D > (instants - 1) periods, so that its releases
+    # were all pushed before). With instants < 0:
     # only the leader's states V[k] = expm(S t_k) v0 at the -instants given (Simulation.leader_state)
     if ipar[6] < 0:
         for k in range(-ipar[6]):
@@ -339,6 +340,8 @@ def _batch(ts, y0s, V, dist, XS, SS, VS, values, half0, full0, half1, full1, sig
                 ring_s[1] -= 1
             in_val[0] = fpar[3]
             pst[1] = 1.0
+        if ipar[8] != 0:
+            UA[k] = fpar[3]
         if ipar[7] != 0:
             in_val[1] = dist[k]
             pst[1] = 1.0
@@ -373,10 +376,10 @@ def _batch(ts, y0s, V, dist, XS, SS, VS, values, half0, full0, half1, full1, sig
 # the control law of a group's followers at the instants of a state pass
 # (engine/compiled_control.py)
 CONTROLS = """
-def _controls(XS, SS, VS, hist, params, F, K, ring_t, ring_v, ring_s, last, lim, tick0, period,
+def _controls(XS, SS, VS, hist, params, F, K, ring_t, ring_v, ring_s, last, US, lim, tick0, period,
               delay, status):
-    # follower g at instant k < lim[g]: U = K (P(1) - X*) + R (as _control), into its history and
-    # delay line; two neighbours in the group with the same window share one predictor loop
+    # follower g at instant k < lim[g]: U = K (P(1) - X*) + R (as _control), into its history,
+    # US[g, k] and delay line; two neighbours in the group with the same window share one predictor loop
     G = XS.shape[0]
     n = XS.shape[2]
     cap = hist.shape[1]
@@ -425,6 +428,7 @@ def _controls(XS, SS, VS, hist, params, F, K, ring_t, ring_v, ring_s, last, lim,
                 hist[f, head] = U
                 params[f, 0] = (head + 1) % cap
                 last[f] = U
+                US[f, k] = U
                 if not math.isfinite(U):
                     status[0] = 7
                     return

@@ -122,6 +122,7 @@ class CompiledFollower:
         self.XS = np.zeros((1, f.n))
         self.SS = np.zeros((1, nv, nv))
         self.VS = np.zeros((1, nv))
+        self.UA = np.zeros(1)
         self.pre = np.zeros(len(FIELDS))  # the metrics before the current call
         dummy = np.zeros(1)
         self.track_slot = (
@@ -223,7 +224,7 @@ class CompiledFollower:
         ctl = self.ctl
         h = self.handles
         return self.batch(
-            ts, y0s, V, self.dist, self.XS, self.SS, self.VS, obs._values, *props, obs._signs,
+            ts, y0s, V, self.dist, self.XS, self.SS, self.VS, self.UA, obs._values, *props, obs._signs,
             obs.S_hat, obs._dS, obs.v_hat, self.ofl, f.x, ctl._hist, ctl._params, ctl.F, ctl.K,
             self.ring_t, self.ring_v, self.ring_s, self.S, self.v0, self.met, self.snap, h.addresses,
             h.inputs, h.outputs, self.pst, self.track_slot, self.track_time, self.ipar, self.fpar,
@@ -278,6 +279,14 @@ class CompiledGroup:
         self.period = sim.tb.ticks(sim.sc.time.control_period)
         self.max_step = sim.sc.observer.max_step
         self.two_pass = self._stack()
+        #: rows at record instants inside a call come from what its two passes stored
+        #: (:meth:`row`), so a record event does not end a call (set by the Simulation when
+        #: the group runs in two passes and record instants are control instants)
+        self.records = False
+        self.index = {m.f.name: g for g, m in enumerate(self.members)}
+        self.window = (0, 0)  # first tick and instants of the last call, which the rows read
+        self.V = np.zeros((1, sim.nv))
+        self.y0s = np.zeros(1)
 
     def _stack(self) -> bool:
         """Two passes per call when the followers share one compiled model and history length
@@ -309,6 +318,8 @@ class CompiledGroup:
         self.XS = np.zeros((G, self.capacity, n))
         self.SS = np.zeros((G, self.capacity, nv, nv))
         self.VS = np.zeros((G, self.capacity, nv))
+        self.UA = np.zeros((G, self.capacity))  # the applied input after each instant
+        self.US = np.zeros((G, self.capacity))  # U_i after each instant
         self.last = np.zeros(G)
         self.lim = np.zeros(G, dtype=np.int64)
         self.delays = np.array([m.f.delay_ticks for m in members], dtype=np.int64)
@@ -325,7 +336,7 @@ class CompiledGroup:
                 raise RuntimeError("a delay line with queued values cannot be restacked")
             self.ring_t[g, :size] = m.ring_t
             m.ring_t, m.ring_v, m.ring_s = self.ring_t[g], self.ring_v[g], self.ring_s[g]
-            m.XS, m.SS, m.VS = self.XS[g], self.SS[g], self.VS[g]
+            m.XS, m.SS, m.VS, m.UA = self.XS[g], self.SS[g], self.VS[g], self.UA[g]
         #: at most this many instants a call: a state pass's releases were pushed before it
         self.max_state = min((m.f.delay_ticks - 1) // self.period + 1 for m in members)
         return True
@@ -333,14 +344,19 @@ class CompiledGroup:
     def horizon(self, tick: int) -> int:
         """How many control instants from ``tick`` run before any other process acts: up
         to the next queued event (included when it comes after the CONTROL phase of its
-        instant), the stop, and :data:`WORK_PER_CALL`."""
+        instant), the stop, and :data:`WORK_PER_CALL`; a record event does not count when
+        the call keeps its rows (:attr:`records`)."""
         sim = self.sim
         bound = sim.stop_ticks
         queue = getattr(sim.env, "_queue", None)
         if queue is None:  # pragma: no cover - SimPy keeps its queue there
             return 1
-        if queue:
-            when, priority = int(queue[0][0]), int(queue[0][1])
+        head = queue[0] if queue else None
+        if head is not None and self.records and head[1] == Phase.RECORD:
+            # the record process's one event: the next other event is a child in the heap
+            head = min(queue[1:3], default=None)
+        if head is not None:
+            when, priority = int(head[0]), int(head[1])
             bound = min(bound, when if priority <= Phase.CONTROL else when + 1)
         count = (bound - tick - 1) // self.period + 1
         return max(1, min(count, self.capacity))
@@ -377,6 +393,8 @@ class CompiledGroup:
         sim._leader_cache = (tick + (count - 1) * period, V[count - 1].copy())
         F = sim.F
         y0s = np.array([float(F @ V[k]) for k in range(count)])
+        self.window = (tick, count)
+        self.V, self.y0s = V, y0s
         two_pass = self.two_pass
         ran = [0] * len(self.members)
         best: tuple[int, int, BaseException] | None = None
@@ -402,7 +420,33 @@ class CompiledGroup:
                 member.restore(upto)
         if k > 0:
             sim.time = float(ts[k - 1])
+        if self.records:  # the rows of the record instants before the failure
+            self.window = (tick, k)
+            sim.record_before(tick + k * period)
         raise error
+
+    def holds(self, tick: int) -> int:
+        """The index in the last call of the control instant at ``tick`` whose row the call
+        keeps, or −1."""
+        first, count = self.window
+        k, rest = divmod(tick - first, self.period)
+        return k if self.records and rest == 0 and 0 <= k < count else -1
+
+    def leader(self, k: int) -> tuple[Array, float]:
+        """v(t_k) and y0(t_k) of instant k of the last call."""
+        return self.V[k], float(self.y0s[k])
+
+    def row(self, name: str, k: int, y0: float) -> list[float]:
+        """A follower's part of the signal row after instant k of the last call, as
+        ``Simulation._record`` reads it from the Python objects: y, e, U, u applied,
+        x2.., v̂, Ŝ."""
+        g = self.index[name]
+        x = self.XS[g, k]
+        y = float(x[0])
+        return [
+            y, y - y0, float(self.US[g, k]), float(self.UA[g, k]), *x[1:].tolist(),
+            *self.VS[g, k].tolist(), *self.SS[g, k].ravel().tolist(),
+        ]  # fmt: skip
 
     def _controls_pass(
         self, tick: int, ts: Array, ran: list[int], best: tuple[int, int, BaseException] | None
@@ -423,7 +467,7 @@ class CompiledGroup:
         try:
             self.controls(
                 self.XS, self.SS, self.VS, self.hist, self.params, self.sim.F, self.K, self.ring_t,
-                self.ring_v, self.ring_s, self.last, lim, tick, self.period, self.delays, status,
+                self.ring_v, self.ring_s, self.last, self.US, lim, tick, self.period, self.delays, status,
             )  # fmt: skip
             if status[0] == 7:
                 k, g = int(status[1]), int(status[2])
@@ -458,7 +502,7 @@ def _warmup_args(n: int, nv: int) -> tuple[Any, ...]:
     props = np.zeros((1, nv, nv))
     ipar = np.zeros(9, dtype=np.int64)  # instants = 0: returns at once
     return (
-        f8(1), f8(1), f8((1, nv)), f8(1), f8((1, n)), f8((1, nv, nv)), f8((1, nv)),
+        f8(1), f8(1), f8((1, nv)), f8(1), f8((1, n)), f8((1, nv, nv)), f8((1, nv)), f8(1),
         f8((1, nv)), props, props, props, props, f8(1),
         f8((nv, nv)), f8((nv, nv)), f8(nv), f8(3), f8(n), f8(2), f8(5), f8(nv), f8(n),
         i8.copy(), f8(2), i8.copy(), f8((nv, nv)), f8(nv), f8(len(FIELDS)), f8((1, len(FIELDS))),
@@ -473,8 +517,8 @@ def controls_warmup_args(n: int, nv: int) -> tuple[Any, ...]:
     i8 = np.zeros
     return (
         f8((2, 1, n)), f8((2, 1, nv, nv)), f8((2, 1, nv)), f8((2, 2)), f8((2, 5)), f8(nv), f8((2, n)),
-        i8((2, 2), dtype=np.int64), f8((2, 2)), i8((2, 2), dtype=np.int64), f8(2), i8(2, dtype=np.int64),
-        0, 1, i8(2, dtype=np.int64), i8(3, dtype=np.int64),
+        i8((2, 2), dtype=np.int64), f8((2, 2)), i8((2, 2), dtype=np.int64), f8(2), f8((2, 1)),
+        i8(2, dtype=np.int64), 0, 1, i8(2, dtype=np.int64), i8(3, dtype=np.int64),
     )  # fmt: skip
 
 

@@ -115,6 +115,9 @@ class Simulation:
         self.F = np.array(sc.leader.output_row, dtype=float)
         self.nv = len(self.v0)
         self._leader_cache: tuple[int, Array] = (-1, self.v0)
+        self._compiled: CompiledGroup | None = None  # the true-time control group, when compiled
+        self._record_ticks = self.tb.ticks(self.sc.time.record_interval)
+        self._record_next = 0  # the next record instant (tick)
         self.followers: dict[str, Follower] = {}
         #: network channels j → i in edge order
         self.channels: list[ObserverChannel] = []
@@ -227,9 +230,15 @@ class Simulation:
             groups.setdefault(self._clock_key(name), []).append(name)
         for key, names in groups.items():
             clock = self.clocks[names[0]] if key is not None else None
-            env.process(self._control_process(names, clock, self._compiled_group(names)))
+            group = self._compiled_group(names)
+            if group is not None:
+                self._compiled = group
+            env.process(self._control_process(names, clock, group))
         if self.recorder is not None or self._progress is not None:  # else its events carry nothing
             env.process(self._record_process())
+            group = self._compiled
+            if group is not None and group.two_pass and self._record_ticks % group.period == 0:
+                group.records = True  # its calls keep the rows of the record instants they run
 
     def _clock_key(self, node: str) -> tuple[float, float] | None:
         """Nodes whose clocks are alike act at the same instants (None: true time)."""
@@ -448,13 +457,24 @@ class Simulation:
         self.scheduler.call_at(release, Phase.PLANT, apply)
 
     def _record_process(self) -> Generator[Event, Any, None]:
-        interval = self.tb.ticks(self.sc.time.record_interval)
         at = self.scheduler.at
-        for tick in range(0, self.stop_ticks + 1, interval):
-            yield at(tick, Phase.RECORD)  # the last row is at the stop time itself
-            self._record(tick)
-            if self._progress is not None:
-                self._progress(self.tb.seconds(tick))
+        while self._record_next <= self.stop_ticks:  # the last row is at the stop time itself
+            tick = self._record_next
+            yield at(tick, Phase.RECORD)
+            if tick == self._record_next:  # else recorded already, by record_before
+                self._record_at(tick)
+
+    def _record_at(self, tick: int) -> None:
+        self._record(tick)
+        self._record_next = tick + self._record_ticks
+        if self._progress is not None:
+            self._progress(self.tb.seconds(tick))
+
+    def record_before(self, tick: int) -> None:
+        """Record the rows due before ``tick`` now: a compiled call that fails at ``tick``
+        ran past the record instants before it, whose events have not run yet."""
+        while self._record_next < tick:
+            self._record_at(self._record_next)
 
     def signal_header(self) -> list[str]:
         cols = ["t"] + [f"v{k + 1}" for k in range(self.nv)] + ["y0"]
@@ -471,10 +491,18 @@ class Simulation:
         if self.recorder is None:
             return
         t = self.tb.seconds(tick)
-        v = self.leader_state(tick)
-        y0 = float(self.F @ v)
+        group = self._compiled
+        k = -1 if group is None else group.holds(tick)
+        if k >= 0:  # a compiled call ran this instant and kept its row
+            v, y0 = group.leader(k)  # type: ignore[union-attr]
+        else:
+            v = self.leader_state(tick)
+            y0 = float(self.F @ v)
         row = [t, *v.tolist(), y0]
         for f in self.followers.values():
+            if k >= 0 and f.name in group.index:  # type: ignore[union-attr]
+                row += group.row(f.name, k, y0)  # type: ignore[union-attr]
+                continue
             f.observer.advance_to(t)
             x = self._read_plant(f, t)
             row += [float(x[0]), float(x[0]) - y0, f.controller.last_output, f.u_applied]
