@@ -192,19 +192,21 @@ def test_array_metrics_accumulate_as_metrics_do():
 
 
 @pytest.mark.parametrize(
-    ("model", "message"),
+    ("model", "message", "culprit"),
     [
-        ("x + 0.1*sin(x) + sqrt(x + 0.9)", "the control input is not finite"),
-        ("x + 0.1*sin(x) + 0.01/(x + 1.2)", "ZeroDivisionError"),
+        ("x + 0.1*sin(x) + sqrt(x + 0.9)", "the control input is not finite", "f4"),
+        ("x + 0.1*sin(x) + 0.01/(x + 1.2)", "ZeroDivisionError", "f4"),
+        ("x + 0.1*sin(x) + 0.01/(x + 0.5)", "ZeroDivisionError", "f2"),
     ],
 )
-def test_a_control_law_failing_for_the_second_of_a_pair_fails_that_follower(paper, model, message):
-    """The group's control pass predicts two followers in one loop (f3 with f4): when f4's
-    law fails at t = 0 (its plant starts at x = -1.2), the error names f4 at that instant and
-    the other followers' metrics are those of the Python path."""
+def test_a_control_law_failing_inside_a_shared_prediction_fails_that_follower(paper, model, message, culprit):
+    """The group's control pass predicts up to four followers in one loop (f1 .. f4 here):
+    when one follower's law fails at t = 0 (f4 starts at x = -1.2, f2 at -0.5), the error
+    names that follower at that instant — the last of the loop, or one in its middle, whose
+    neighbours' predictions succeed alone — and the metrics are those of the Python path."""
     loaded = load_scenario(SCENARIOS / "paper_matched_delay.yaml", {"followers.defaults.model": model})
     _, _, error = _assert_identical(loaded, stop=1.0, expect_error=True)
-    assert "agent f4" in str(error) and message in str(error) and "t = 0 s" in str(error)
+    assert f"agent {culprit}" in str(error) and message in str(error) and "t = 0 s" in str(error)
 
 
 def _count_calls(monkeypatch):

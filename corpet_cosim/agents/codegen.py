@@ -16,7 +16,7 @@ One generated module per model (and predictor scheme) holds, each compiled with 
   ``fmi2SetReal``/``fmi2DoStep``/``fmi2GetReal`` called through their C addresses, the
   control law, the actuator delay line and the metrics — the same operations in the same
   order as the engine's Python path (``engine/simulation.py``, ``_control_step``); with
-  ``ipar[8] = 1`` its state pass, and ``_controls`` (with ``_predict_pair``): the control
+  ``ipar[8] = 1`` its state pass, and ``_controls`` (with ``_predict_group``): the control
   law of a group at the instants of a state pass (docs/engine.md, "Compiled control").
 
 ``kernels.compile_model`` caches the module on disk; SymPy is imported only here, and
@@ -379,7 +379,8 @@ CONTROLS = """
 def _controls(XS, SS, VS, hist, params, F, K, ring_t, ring_v, ring_s, last, US, lim, tick0, period,
               delay, status):
     # follower g at instant k < lim[g]: U = K (P(1) - X*) + R (as _control), into its history,
-    # US[g, k] and delay line; two neighbours in the group with the same window share one predictor loop
+    # US[g, k] and delay line; up to GROUP neighbours in the group with the same window share
+    # one predictor loop (status[0] = -their number while it runs)
     G = XS.shape[0]
     n = XS.shape[2]
     cap = hist.shape[1]
@@ -394,26 +395,23 @@ def _controls(XS, SS, VS, hist, params, F, K, ring_t, ring_v, ring_s, last, US, 
             if k >= lim[g]:
                 g += 1
                 continue
-            pair = g + 1 < G and k < lim[g + 1]
-            for j in range(1, 4):
-                pair = pair and params[g, j] == params[g + 1, j]
+            members = 1
+            while members < GROUP and g + members < G and k < lim[g + members]:
+                same = True
+                for j in range(1, 4):
+                    same = same and params[g + members, j] == params[g, j]
+                if not same:
+                    break
+                members += 1
             status[1] = k
             status[2] = g
-            if pair:
-                status[0] = -2
-                Pa, Pb = _predict_pair(XS[g, k], hist[g], int(params[g, 0]), XS[g + 1, k], hist[g + 1],
-                                       int(params[g + 1, 0]), int(params[g, 1]), params[g, 2], params[g, 3])
-                status[0] = 0
-                members = 2
-            else:
-                Pa = _predict(XS[g, k], hist[g], int(params[g, 0]), int(params[g, 1]), params[g, 2],
-                              params[g, 3])
-                Pb = Pa
-                members = 1
+            status[0] = -members
+            P = _predict_group(XS, hist, params, g, k, members, int(params[g, 1]), params[g, 2], params[g, 3])
+            status[0] = 0
             for m in range(members):
                 f = g + m
                 status[2] = f
-                P1 = Pa if m == 0 else Pb
+                P1 = P[m]
                 D_hat = params[f, 4]
                 S = SS[f, k]
                 v = VS[f, k]
@@ -439,44 +437,46 @@ def _controls(XS, SS, VS, hist, params, F, K, ring_t, ring_v, ring_s, last, US, 
                 ring_v[f, end] = U
                 ring_s[f, 1] += 1
             g += members
-"""
+""".replace("GROUP", "4")
 
-# two predictions in one loop (their windows have the same length): for a scalar model the
-# steps interleave, so the two chains of sin/cos/... calls overlap; else one after the other
-PREDICT_PAIR_SCALAR = """
-def _predict_pair(xa0, hista, heada, xb0, histb, headb, count, first, dt):
-    cap = hista.shape[0]
-    xa = xa0[0]
-    xb = xb0[0]
-    ia = heada - count
-    if ia < 0:
-        ia += cap
-    ib = headb - count
-    if ib < 0:
-        ib += cap
+# the predictions (eq. (21)) of followers g .. g + m - 1 at instant k, whose windows have the
+# same length, in one loop: for a scalar model the m steps of each sample interleave, so the
+# m chains of sin/cos/... calls overlap (each chain is _predict's, operation for operation);
+# else one after the other
+PREDICT_GROUP_SCALAR = """
+def _predict_group(XS, hist, params, g, k, m, count, first, dt):
+    cap = hist.shape[1]
+    xs = np.empty(4)
+    idx = np.empty(4, dtype=np.int64)
+    for j in range(m):
+        xs[j] = XS[g + j, k, 0]
+        i = int(params[g + j, 0]) - count
+        if i < 0:
+            i += cap
+        idx[j] = i
     h = first
     for _ in range(count):
-        ua = hista[ia]
-        ub = histb[ib]
-        ia += 1
-        if ia == cap:
-            ia = 0
-        ib += 1
-        if ib == cap:
-            ib = 0
-        xa = _step1_{scheme}(xa, ua, h)
-        xb = _step1_{scheme}(xb, ub, h)
+        for j in range(m):
+            i = idx[j]
+            u = hist[g + j, i]
+            i += 1
+            if i == cap:
+                i = 0
+            idx[j] = i
+            xs[j] = _step1_{scheme}(xs[j], u, h)
         h = dt
-    outa = np.empty(1)
-    outa[0] = xa
-    outb = np.empty(1)
-    outb[0] = xb
-    return outa, outb
+    out = np.empty((m, 1))
+    for j in range(m):
+        out[j, 0] = xs[j]
+    return out
 """
 
-PREDICT_PAIR_VECTOR = """
-def _predict_pair(xa0, hista, heada, xb0, histb, headb, count, first, dt):
-    return _predict(xa0, hista, heada, count, first, dt), _predict(xb0, histb, headb, count, first, dt)
+PREDICT_GROUP_VECTOR = """
+def _predict_group(XS, hist, params, g, k, m, count, first, dt):
+    out = np.empty((m, XS.shape[2]))
+    for j in range(m):
+        out[j] = _predict(XS[g + j, k], hist[g + j], int(params[g + j, 0]), count, first, dt)
+    return out
 """
 
 
@@ -588,6 +588,6 @@ def generate(model: ControllerModel, scheme: str) -> str:
     if model.n == 1:
         parts.append(FILTER_STEP)
     parts.append(BATCH)
-    pair = PREDICT_PAIR_SCALAR.replace("{scheme}", scheme) if model.n == 1 else PREDICT_PAIR_VECTOR
-    parts += [pair, CONTROLS]
+    group = PREDICT_GROUP_SCALAR.replace("{scheme}", scheme) if model.n == 1 else PREDICT_GROUP_VECTOR
+    parts += [group, CONTROLS]
     return module_source(parts, model.summary(scheme))

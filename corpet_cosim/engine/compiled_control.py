@@ -291,8 +291,8 @@ class CompiledGroup:
     def _stack(self) -> bool:
         """Two passes per call when the followers share one compiled model and history length
         and every delay is positive: a state pass per follower, then ``_controls`` for the
-        group, which runs the predictions of two followers in one loop (their ``sin`` calls
-        overlap). Their controller histories, parameters and delay lines become rows of the
+        group, which runs the predictions of up to four followers in one loop (their ``sin``
+        calls overlap). Their controller histories, parameters and delay lines become rows of the
         group's arrays. False: one pass per follower."""
         members = self.members
         if len(members) < 2:
@@ -474,8 +474,9 @@ class CompiledGroup:
                 failure = (k, g, build.input_error(members[g].f.name, float(ts[k])))
         except (ArithmeticError, ValueError) as exc:  # a model evaluated outside its domain
             k, g = int(status[1]), int(status[2])
-            if status[0] == -2 and not self._fails_alone(g, k):
-                g += 1  # the pair's second prediction failed
+            shared = -int(status[0])  # > 0: the predictions of followers g .. g + shared - 1 raised
+            if shared > 1:  # the first that fails alone (else the last)
+                g = next((g + j for j in range(shared - 1) if self._fails_alone(g + j, k)), g + shared - 1)
             failure = (k, g, build.model_error(exc, members[g].f.name, float(ts[k])))
         for p, member in enumerate(members):
             member.ctl._head = int(self.params[p, 0])
@@ -483,7 +484,7 @@ class CompiledGroup:
         return failure if failure is not None else best
 
     def _fails_alone(self, g: int, k: int) -> bool:
-        """Whether follower g's prediction at instant k fails by itself (which of a pair did)."""
+        """Whether follower g's prediction at instant k fails by itself (which of a shared loop did)."""
         ctl = self.members[g].ctl
         params = self.params[g]
         try:
