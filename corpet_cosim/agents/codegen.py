@@ -43,9 +43,10 @@ import math as _m
 import numpy as np
 from numba import njit
 
-from corpet_cosim.agents.kernels import _matvec, _sat, _sign, expm_apply, observer_steps
+from corpet_cosim.agents.kernels import (
+    _dot, _matvec, _sat, _sign, estimate_errors, expm_apply, observer_steps,
+)
 from corpet_cosim.fmu.ccall import fmi2_do_step, fmi2_reals
-from corpet_cosim.network.compiled import estimate_errors
 """
 
 # ------------------------------------------------------------------ the model itself
@@ -167,10 +168,10 @@ def _reference(v, S, F):
     w = v.copy()
     w2 = np.empty(nv)
     for k in range({n}):
-        X[k] = np.dot(F, w)
+        X[k] = _dot(F, w)
         _matvec(S, w, w2)
         w[:] = w2
-    return X, np.dot(F, w) - _f{n}(X)
+    return X, _dot(F, w) - _f{n}(X)
 """
 
 REFERENCE_STRICT = """
@@ -181,7 +182,7 @@ def _reference(v, S, F):
     w = v.copy()
     w2 = np.empty(nv)
     for m in range({n1}):
-        y[m] = np.dot(F, w)
+        y[m] = _dot(F, w)
         _matvec(S, w, w2)
         w[:] = w2
 {jets}
@@ -217,7 +218,7 @@ FILTER_STEP = """
 def _filter_step(x_hat, h, v, S, F, u_delayed, innovation):
     # z = X_hat + F v obeys the model: z' = f(z) + u_hat - innovation - f(F v) with
     # u_hat = U(t - D_hat) - R(v, S) and innovation = L (phi - X_hat(tau_p)), all held
-    yv = np.dot(F, v)
+    yv = _dot(F, v)
     _, R = _reference(v, S, F)
     drive = u_delayed - R - innovation - _rhs1(yv, 0.0)
     return _step1_rk4(x_hat + yv, drive, h) - yv

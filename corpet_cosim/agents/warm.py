@@ -23,7 +23,7 @@ from pathlib import Path
 from corpet_cosim.agents.cache import cache_dir
 
 _PACKAGE = Path(__file__).resolve().parents[1]
-_SOURCES = ("agents/kernels.py", "network/compiled.py", "agents/warm.py")
+_SOURCES = ("agents/kernels.py", "agents/warm.py")
 _started = False
 
 
@@ -71,7 +71,7 @@ def warm_kernels() -> None:
     import numpy as np
 
     from corpet_cosim.agents import kernels
-    from corpet_cosim.network.compiled import estimate_errors, observer_compare
+    from corpet_cosim.agents.kernels import estimate_errors, observer_compare
 
     S = np.zeros((2, 2))
     v = np.zeros(2)

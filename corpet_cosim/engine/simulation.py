@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 from simpy.events import Event
 
 from corpet_cosim.agents import warm
-from corpet_cosim.agents.kernels import expm_apply
+from corpet_cosim.agents.kernels import estimate_errors, expm_apply
 from corpet_cosim.engine import build, compiled_control
 from corpet_cosim.engine.build import Follower
 from corpet_cosim.engine.compiled_control import CompiledGroup
@@ -53,7 +53,6 @@ from corpet_cosim.network.channel import (
     TransmissionLog,
 )
 from corpet_cosim.network.clock import LocalClock
-from corpet_cosim.network.compiled import estimate_errors
 from corpet_cosim.network.media.base import SharedMedium
 from corpet_cosim.network.trigger import make_trigger
 from corpet_cosim.scenario.loader import LEADER, LoadedScenario

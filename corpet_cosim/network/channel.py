@@ -30,8 +30,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from corpet_cosim.agents.kernels import observer_compare
 from corpet_cosim.agents.observer import Broadcast, DistributedObserver
-from corpet_cosim.network.compiled import observer_compare
 from corpet_cosim.network.trigger import Trigger
 
 Array = NDArray[np.float64]
