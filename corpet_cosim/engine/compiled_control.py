@@ -369,14 +369,13 @@ class CompiledGroup:
         spans = np.diff(ts)
         steps = np.maximum(1, np.ceil(spans / self.max_step - 1e-9))
         hs = spans / steps
-        first = float(hs[0])
-        if np.all(hs == first):
-            return count, first
+        spans_h = hs.tolist()
+        first = spans_h[0]
         key = round(first, 12)
-        for j in range(1, len(hs)):
-            if round(float(hs[j]), 12) != key:
-                return j + 1, first
-        return count, first
+        other = {h for h in set(spans_h) if round(h, 12) != key}  # a few distinct values
+        if not other:
+            return count, first
+        return next(j for j, h in enumerate(spans_h) if h in other) + 1, first
 
     def run(self, tick: int) -> int:
         """Run the control instants from ``tick`` to the horizon; return how many ran."""
