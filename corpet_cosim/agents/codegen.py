@@ -44,7 +44,7 @@ import numpy as np
 from numba import njit
 
 from corpet_cosim.agents.kernels import (
-    _dot, _matvec, _sat, _sign, estimate_errors, expm_apply, observer_steps,
+    _dot, _matvec, _sat, _sign, estimate_errors, expm_apply, observer_steps_into,
 )
 from corpet_cosim.fmu.ccall import fmi2_do_step, fmi2_reals
 """
@@ -258,6 +258,7 @@ def _batch(ts, y0s, V, dist, XS, SS, VS, UA, values, half0, full0, half1, full1,
     cap = hist.shape[0]
     rcap = ring_t.shape[0]
     n = x.shape[0]
+    work = np.empty((10, v_hat.shape[0]))  # the observer step's scratch; S_hat, v_hat change in place
     for k in range(ipar[6]):
         status[1] = k
         t = ts[k]
@@ -268,9 +269,9 @@ def _batch(ts, y0s, V, dist, XS, SS, VS, UA, values, half0, full0, half1, full1,
             hk = span / steps
             kap = ofl[2]
             if k == 0:
-                S_hat, v_hat = observer_steps(values, half0, full0, signs, S_hat, dS, v_hat, kap, hk, steps)
+                observer_steps_into(values, half0, full0, signs, S_hat, dS, v_hat, kap, hk, steps, work)
             else:
-                S_hat, v_hat = observer_steps(values, half1, full1, signs, S_hat, dS, v_hat, kap, hk, steps)
+                observer_steps_into(values, half1, full1, signs, S_hat, dS, v_hat, kap, hk, steps, work)
             ofl[0] = t
         h = t - pst[0]
         if h < -1e-12:

@@ -184,19 +184,39 @@ def observer_steps(
     ``full[m]`` its propagators over h/2 and h, ``signs[m]`` its weight in the coupling
     (a_ij for neighbours, −Σ_j a_ij for the follower's own last broadcast).
     """
-    m, nv = values.shape
     S = S_hat.copy()
     v = v_hat.copy()
-    w0 = np.empty(nv)
-    wm = np.empty(nv)
-    w1 = np.empty(nv)
-    mid = np.empty(nv)
-    nxt = np.empty(nv)
-    a1 = np.empty(nv)
-    a2 = np.empty(nv)
-    a3 = np.empty(nv)
-    a4 = np.empty(nv)
-    y = np.empty(nv)
+    observer_steps_into(values, half, full, signs, S, dS, v, kappa2, h, n_steps, np.empty((10, v.shape[0])))
+    return S, v
+
+
+@njit(cache=True)
+def observer_steps_into(
+    values: np.ndarray,
+    half: np.ndarray,
+    full: np.ndarray,
+    signs: np.ndarray,
+    S: np.ndarray,
+    dS: np.ndarray,
+    v: np.ndarray,
+    kappa2: float,
+    h: float,
+    n_steps: int,
+    work: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """:func:`observer_steps` on Ŝ = ``S`` and v̂ = ``v`` in place, with ``work`` (10 × nv)
+    as its scratch (compiled control steps every instant without allocating)."""
+    m, nv = values.shape
+    w0 = work[0]
+    wm = work[1]
+    w1 = work[2]
+    mid = work[3]
+    nxt = work[4]
+    a1 = work[5]
+    a2 = work[6]
+    a3 = work[7]
+    a4 = work[8]
+    y = work[9]
     for _ in range(n_steps):
         w0[:] = 0.0
         wm[:] = 0.0
@@ -232,7 +252,6 @@ def observer_steps(
         for i in range(nv):
             for j in range(nv):
                 S[i, j] += h * dS[i, j]
-    return S, v
 
 
 @njit(cache=True)
