@@ -19,7 +19,10 @@ $(BENCH_STAMP): $(STAMP)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[dev,sweep,bench]'
 	touch $(BENCH_STAMP)
 
+# bytecode of the package: an editable install compiles none, and where PYTHONDONTWRITEBYTECODE
+# is set every `corpet` process would compile the package's modules from source (≈ 0.09 s)
 fmus: $(STAMP)
+	$(BIN)/python -m compileall -q corpet_cosim
 	$(BIN)/corpet fmu build --quiet
 
 demo: fmus
