@@ -258,3 +258,23 @@ def test_rows_before_a_failure_inside_a_call_are_recorded(paper, monkeypatch):
     assert "agent f2" in str(error)
     assert len(written) == 1 and written[0][1] > written[0][0]  # rows this call had kept
     assert c.signals["t"][-1] == pytest.approx(written[0][1] * 1e-6 - 0.002)
+
+
+def test_rows_of_a_compiled_group_beside_a_follower_on_its_own_clock(paper):
+    """f3 on a local clock runs on the Python path in a control process of its own; the
+    others' group runs compiled and keeps its rows: each row takes the group's followers
+    from the call and f3 from its Python objects (its plant read at the row's instant), as
+    the Python path does for all four."""
+    loaded = load_scenario(
+        SCENARIOS / "paper_matched_delay.yaml",
+        {"network.clocks": {"f3": {"offset": 0.0013, "drift_ppm": 20.0}}, "time.record_interval": 0.002},
+    )
+    (py_sim, py, py_err), (c_sim, c, c_err) = (_run(loaded, compiled, 2.0) for compiled in (False, True))
+    assert py_err is None and c_err is None
+    assert c_sim.control_paths["f1"] == "compiled"
+    assert c_sim.control_paths["f3"] != "compiled"  # a clocked follower is not aligned
+    assert c_sim._compiled is not None and c_sim._compiled.records
+    for name, column in py.signals.items():
+        np.testing.assert_array_equal(column, c.signals[name], err_msg=name)
+    assert event_log(py_sim) == event_log(c_sim)
+    assert _numbers(py.report) == _numbers(c.report)
