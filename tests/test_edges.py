@@ -15,7 +15,7 @@ from doubles import first_order, function_plants
 
 import corpet_cosim as corpet
 from corpet_cosim.agents.kernels import expm_apply
-from corpet_cosim.agents.observer import DistributedObserver
+from corpet_cosim.agents.observer import Broadcast, DistributedObserver
 from corpet_cosim.network.channel import ChannelStats, ObserverChannel, TransmissionLog
 from corpet_cosim.network.trigger import PetmParams, make_trigger
 from corpet_cosim.sweep.run import summarise
@@ -138,3 +138,64 @@ def test_round_off_never_fires_the_rule():
     ch.source = lambda tick: (S, expm_apply(S * (tick * 1e-6), v0) * (1 + 1e-9))
     ch.sample(20_000 * 10_000)
     assert ch.stats.count == 2
+
+
+def test_the_compiled_decision_of_the_decaying_threshold_is_the_python_one():
+    """An observer channel with the built-in rule decides in one compiled call
+    (``observer_decide``); the generic cycle (compare, round-off, ``fires``) must give the
+    same answer — on random samples, on samples within a few ulp of the threshold, and on
+    samples equal to the reference up to round-off."""
+    S = np.array([[0.0, 1.0], [-1.0, 0.0]])
+    rule = PetmParams(delta_S=0.1, delta_v=0.1, gamma_S=0.5, gamma_v=0.5)
+
+    def channel(rule=rule):
+        return ObserverChannel(
+            ChannelStats("observer", "f1", "f2", 0.01),
+            source=lambda tick: (S, S[0]),
+            receiver=DistributedObserver(2, 3.0, 3.0, {"f1": 1.0}),
+            period_ticks=10_000,
+            phase_ticks=0,
+            trigger=make_trigger(rule, "observer"),
+            link=None,
+            log=TransmissionLog(None),
+            seconds=lambda tick: tick * 1e-6,
+        )
+
+    fast, slow = channel(), channel()
+    # zero thresholds: only the round-off rule keeps a sample equal to its reference silent
+    zero = PetmParams(delta_S=0.0, delta_v=0.0, gamma_S=0.5, gamma_v=0.5)
+    fast0, slow0 = channel(zero), channel(zero)
+    assert fast._thresholds is not None and fast0._thresholds is not None
+    slow._thresholds = slow0._thresholds = None  # the generic cycle
+    rng = np.random.default_rng(3)
+    decisions = {True: 0, False: 0}
+    for k in range(4000):
+        t_bar = float(rng.uniform(0.0, 5.0))
+        tau = t_bar + float(rng.uniform(0.0, 3.0))
+        S_ref = S + 0.05 * rng.standard_normal((2, 2))
+        v_ref = rng.standard_normal(2)
+        vbar = expm_apply(S_ref * (tau - t_bar), v_ref)
+        gap = 0.1 * math.exp(-0.5 * tau)  # the threshold of the v error
+        kind = k % 4
+        if kind == 0:
+            v_now = vbar + rng.standard_normal(2) * gap * 2.0  # either side
+        elif kind == 1:  # within a few ulp of the threshold
+            direction = rng.standard_normal(2)
+            v_now = vbar + direction / np.linalg.norm(direction) * gap * (1.0 + rng.integers(-4, 5) * 1e-16)
+        elif kind == 2:
+            v_now = vbar.copy()  # equal up to round-off: never fires
+        else:
+            v_now = vbar + 1e-15 * rng.standard_normal(2)
+        S_now = S_ref + (0.2 * rng.standard_normal((2, 2)) if kind == 0 else 0.0)
+        for ch in (fast, slow, fast0, slow0):
+            ch.ref = Broadcast(S_ref, v_ref, t_bar)
+        a = fast.decide((S_now, v_now), tau)
+        b = slow.decide((S_now, v_now), tau)
+        assert a == b, (k, kind)
+        decisions[a] += 1
+        if kind == 2:
+            S_now = S_ref.copy()
+            assert fast0.decide((S_now, v_now), tau) is slow0.decide((S_now, v_now), tau) is False
+        elif kind == 3:
+            assert fast0.decide((S_now, v_now), tau) == slow0.decide((S_now, v_now), tau)
+    assert decisions[True] > 500 and decisions[False] > 500

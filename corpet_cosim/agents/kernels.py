@@ -297,6 +297,33 @@ def observer_compare(
 
 
 @njit(cache=True)
+def observer_decide(
+    S_now: np.ndarray,
+    v_now: np.ndarray,
+    S_ref: np.ndarray,
+    v_ref: np.ndarray,
+    h: float,
+    tau: float,
+    deltas: np.ndarray,
+    gammas: np.ndarray,
+    roundoff: float,
+    out: np.ndarray,
+) -> bool:  # pragma: no cover - compiled
+    """An observer channel's decision with the decaying threshold of eq. (9) in one call, as
+    ``Channel.decide`` takes it in Python: :func:`observer_compare` into ``out``, errors at
+    most ``roundoff`` × their scale set to zero, then fire when any error_k exceeds
+    δ_k e^{−γ_k τ} (``network.trigger.DecayingThreshold.fires``)."""
+    observer_compare(S_now, v_now, S_ref, v_ref, h, out)
+    for k in range(2):
+        if out[k] <= roundoff * out[2 + k]:
+            out[k] = 0.0
+    for k in range(2):  # noqa: SIM110 - numba compiles the loop, not any(genexpr)
+        if out[k] - deltas[k] * math.exp(-gammas[k] * tau) > 0.0:
+            return True
+    return False
+
+
+@njit(cache=True)
 def estimate_errors(
     S_hat: np.ndarray, S: np.ndarray, v_hat: np.ndarray, v: np.ndarray
 ) -> tuple[float, float]:  # pragma: no cover - compiled

@@ -71,7 +71,7 @@ def warm_kernels() -> None:
     import numpy as np
 
     from corpet_cosim.agents import kernels
-    from corpet_cosim.agents.kernels import estimate_errors, observer_compare
+    from corpet_cosim.agents.kernels import estimate_errors, observer_compare, observer_decide
 
     S = np.zeros((2, 2))
     v = np.zeros(2)
@@ -79,6 +79,7 @@ def warm_kernels() -> None:
     kernels.observer_steps(np.zeros((2, 2)), props, props, np.ones(2), S, S, v, 1.0, 1e-3, 1)
     estimate_errors(S, S, v, v)
     observer_compare(S, v, S, v, 0.0, np.zeros(4))
+    observer_decide(S, v, S, v, 0.0, 0.0, v, v, 1e-15, np.zeros(4))
 
 
 def main() -> None:

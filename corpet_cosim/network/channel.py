@@ -30,9 +30,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from corpet_cosim.agents.kernels import observer_compare
+from corpet_cosim.agents.kernels import observer_compare, observer_decide
 from corpet_cosim.agents.observer import Broadcast, DistributedObserver
-from corpet_cosim.network.trigger import Trigger
+from corpet_cosim.network.trigger import DecayingThreshold, Trigger
 
 Array = NDArray[np.float64]
 
@@ -46,6 +46,7 @@ STALE = "stale"
 #: errors within this many ulp of the compared values' magnitude count as exactly zero
 ROUNDOFF_ULPS = 8.0
 _EPS = float(np.finfo(float).eps)
+_ROUNDOFF = ROUNDOFF_ULPS * _EPS
 
 
 @dataclass
@@ -173,6 +174,16 @@ class Channel:
     def payload(self, now: Any, t: float) -> Any:
         return now
 
+    def decide(self, now: Any, t: float) -> bool:
+        """Whether the rule fires for ``now`` against the reference: :meth:`compare`, errors
+        within round-off of their scale set to zero (round-off is not information), then the
+        rule's ``fires``."""
+        errors, scales = self.compare(now, t)
+        for k in range(len(errors)):
+            if errors[k] <= _ROUNDOFF * scales[k]:
+                errors[k] = 0.0
+        return bool(self.trigger.fires(t, errors, scales))
+
     def stamp(self, payload: Any) -> float:
         """The sender's time stamp of a payload (for the newest-wins rule)."""
         raise NotImplementedError
@@ -188,13 +199,8 @@ class Channel:
         self.stats.samples += 1
         t = self.seconds(tick) if local is None else local
         now = self.read(tick)
-        if self.ref is not None:
-            errors, scales = self.compare(now, t)
-            for k in range(len(errors)):  # round-off is not information: it never fires
-                if errors[k] <= ROUNDOFF_ULPS * _EPS * scales[k]:
-                    errors[k] = 0.0
-            if not self.trigger.fires(t, errors, scales):
-                return
+        if self.ref is not None and not self.decide(now, t):
+            return
         self.trigger.transmitted(t)
         self.transmit(tick, self.payload(now, t))
 
@@ -260,6 +266,12 @@ class ObserverChannel(Channel):
         self.target = receiver
         self.kind = stats.kind
         self._is_self = stats.kind == KIND_SELF
+        # the built-in decaying threshold (eq. (9)) decides in one compiled call
+        trigger = self.trigger
+        self._thresholds: tuple[Array, Array] | None = None
+        if type(trigger) is DecayingThreshold and len(trigger.deltas) == 2:
+            self._thresholds = (np.array(trigger.deltas, dtype=float), np.array(trigger.gammas, dtype=float))
+        self._out = np.empty(4)
 
     def read(self, tick: int) -> tuple[Array, Array]:
         return self.source(tick)
@@ -270,6 +282,18 @@ class ObserverChannel(Channel):
         out = np.empty(4)
         observer_compare(S_now, v_now, ref.S_hat, ref.v_hat, t - ref.t_bar, out)
         return out[:2], out[2:]
+
+    def decide(self, now: tuple[Array, Array], t: float) -> bool:
+        thresholds = self._thresholds
+        if thresholds is None:
+            return super().decide(now, t)
+        S_now, v_now = now
+        ref: Broadcast = self.ref
+        deltas, gammas = thresholds
+        h = t - ref.t_bar
+        out = self._out
+        fires = observer_decide(S_now, v_now, ref.S_hat, ref.v_hat, h, t, deltas, gammas, _ROUNDOFF, out)
+        return bool(fires)
 
     def payload(self, now: tuple[Array, Array], t: float) -> Broadcast:
         S_now, v_now = now
