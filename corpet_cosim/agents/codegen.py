@@ -44,7 +44,7 @@ import numpy as np
 from numba import njit
 
 from corpet_cosim.agents.kernels import (
-    _dot, _matvec, _sat, _sign, estimate_errors, expm_apply, observer_steps_into,
+    _dot, _matvec, _sat, _sign, estimate_errors, expm_apply, expm_apply_into, observer_steps_into,
 )
 from corpet_cosim.fmu.ccall import fmi2_do_step, fmi2_reals
 """
@@ -230,7 +230,7 @@ def _filter_step(x_hat, h, v, S, F, u_delayed, innovation):
 # status codes of _batch (engine/compiled_control.py turns them into the Python path's errors)
 BATCH = """
 def _batch(ts, y0s, V, dist, XS, SS, VS, UA, values, half0, full0, half1, full1, signs, S_hat, dS, v_hat, ofl,
-           x, hist, params, F, K, ring_t, ring_v, ring_s, S, v0, met, snap,
+           x, hist, params, F, K, ring_t, ring_v, ring_s, S, met, snap,
            addr, in_val, out_val, pst, track_i, track_t, ipar, fpar, status):
     # addr = (component, input refs, input values, output refs, output values, fmi2SetReal,
     # fmi2DoStep, fmi2GetReal) as addresses; ofl = (observer time, max_step, kappa2);
@@ -240,12 +240,7 @@ def _batch(ts, y0s, V, dist, XS, SS, VS, UA, values, half0, full0, half1, full1,
     # pst = (plant time, inputs dirty); met: the metrics (NaN: none yet). ipar[8] = 1: the
     # state pass (no control law: x, S_hat, v_hat of instant k into XS[k], SS[k], VS[k] and the
     # applied input after it into UA[k]; it needs D > (instants - 1) periods, so that its releases
-    # were all pushed before). With instants < 0:
-    # only the leader's states V[k] = expm(S t_k) v0 at the -instants given (Simulation.leader_state)
-    if ipar[6] < 0:
-        for k in range(-ipar[6]):
-            V[k] = expm_apply(S * ts[k], v0)
-        return S_hat, v_hat
+    # were all pushed before).
     tick0 = ipar[0]
     period = ipar[1]
     delay = ipar[2]
@@ -385,8 +380,13 @@ def _controls(XS, SS, VS, hist, params, F, K, ring_t, ring_v, ring_s, last, US, 
     # one predictor loop (status[0] = -their number while it runs)
     G = XS.shape[0]
     n = XS.shape[2]
+    nv = VS.shape[2]
     cap = hist.shape[1]
     rcap = ring_t.shape[1]
+    SD = np.empty((nv, nv))
+    vp = np.empty(nv)
+    term = np.empty(nv)
+    nxt = np.empty(nv)
     kmax = 0
     for g in range(G):
         kmax = max(kmax, lim[g])
@@ -417,10 +417,13 @@ def _controls(XS, SS, VS, hist, params, F, K, ring_t, ring_v, ring_s, last, US, 
                 D_hat = params[f, 4]
                 S = SS[f, k]
                 v = VS[f, k]
-                if D_hat > 0.0:
-                    vp = expm_apply(S * D_hat, v)
+                if D_hat > 0.0:  # vp = expm(S D_hat) v, into the call's buffers
+                    for i in range(nv):
+                        for j in range(nv):
+                            SD[i, j] = S[i, j] * D_hat
+                    expm_apply_into(SD, v, vp, term, nxt)
                 else:
-                    vp = v.copy()
+                    vp[:] = v
                 X, U = _reference(vp, S, F)
                 for j in range(n):
                     U += K[f, j] * (P1[j] - X[j])

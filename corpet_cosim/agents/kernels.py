@@ -111,16 +111,25 @@ def expm_apply(A: np.ndarray, v: np.ndarray) -> np.ndarray:  # pragma: no cover 
     """expm(A) @ v: a Taylor series on A / s applied s times (scaling and squaring of the
     matrix when ‖A‖ is large); accurate to ~1e-15 relative."""
     n = A.shape[0]
+    y = np.empty(n)
+    expm_apply_into(A, v, y, np.empty(n), np.empty(n))
+    return y
+
+
+@njit(cache=True)
+def expm_apply_into(
+    A: np.ndarray, v: np.ndarray, y: np.ndarray, term: np.ndarray, nxt: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    """:func:`expm_apply` into ``y``, with ``term`` and ``nxt`` (length n) as scratch."""
+    n = A.shape[0]
     norm = _inf_norm(A)
     if norm > 4.0:
-        out = np.empty(n)
-        _matvec(expm_matrix(A), v, out)
-        return out
+        _matvec(expm_matrix(A), v, y)
+        return
     steps = max(1, int(math.ceil(norm / 0.5)))  # noqa: RUF046 - numba needs the int
     scale = 1.0 / steps
-    y = v.copy()
-    term = np.empty(n)
-    nxt = np.empty(n)
+    for i in range(n):
+        y[i] = v[i]
     for _ in range(steps):
         for i in range(n):
             term[i] = y[i]
@@ -139,7 +148,13 @@ def expm_apply(A: np.ndarray, v: np.ndarray) -> np.ndarray:  # pragma: no cover 
                 big = max(big, abs(y[i]))
             if small <= 1e-17 * max(big, 1e-300):
                 break
-    return y
+
+
+@njit(cache=True)
+def leader_states(S: np.ndarray, v0: np.ndarray, ts: np.ndarray, V: np.ndarray) -> None:  # pragma: no cover
+    """V[k] = expm(S t_k) v0, the leader's exact state at each t_k (``Simulation.leader_state``)."""
+    for k in range(ts.shape[0]):
+        V[k] = expm_apply(S * ts[k], v0)
 
 
 @njit(cache=True)

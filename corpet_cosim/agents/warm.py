@@ -80,6 +80,7 @@ def warm_kernels() -> None:
     estimate_errors(S, S, v, v)
     observer_compare(S, v, S, v, 0.0, np.zeros(4))
     observer_decide(S, v, S, v, 0.0, 0.0, v, v, 1e-15, np.zeros(4))
+    kernels.leader_states(S, v, np.zeros(1), np.zeros((1, 2)))
 
 
 def main() -> None:

@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from corpet_cosim.agents.controller import PredictorController
-from corpet_cosim.agents.kernels import expm_apply, expm_matrix
+from corpet_cosim.agents.kernels import expm_apply, expm_matrix, leader_states
 from corpet_cosim.agents.observer import DistributedObserver
 from corpet_cosim.engine import build
 from corpet_cosim.engine.metrics import FIELDS, SETTLE_BAND, ArrayMetrics
@@ -94,7 +94,6 @@ class CompiledFollower:
         assert batch is not None  # every generated module has one
         self.batch = batch
         self.S = sim.S
-        self.v0 = sim.v0
         self.ofl = np.array([0.0, f.observer.max_step, f.observer.kappa2])
         # the delay line as a ring of (release tick, value): at most D / period + 1 queued
         per = sim.tb.ticks(sim.sc.time.control_period)
@@ -209,14 +208,6 @@ class CompiledFollower:
         k = int(status[1])
         raise _InstantError(k, error if error is not None else self._error(code, k, float(ts[k])))
 
-    def leader_states(self, ts: Array, V: Array) -> None:
-        """V[k] = v(t_k) = expm(S t_k) v0 (``Simulation.leader_state``), by ``_batch``."""
-        ipar = self.ipar
-        saved = ipar[6]
-        ipar[6] = -len(ts)
-        self._batch(ts, ts, V, (_NOTHING, _NOTHING, _NOTHING, _NOTHING))
-        ipar[6] = saved
-
     def _batch(self, ts: Array, y0s: Array, V: Array, props: tuple[Array, Array, Array, Array]) -> Any:
         """One call of ``_batch`` on this follower's arrays (``ipar`` says what it does)."""
         f = self.f
@@ -226,7 +217,7 @@ class CompiledFollower:
         return self.batch(
             ts, y0s, V, self.dist, self.XS, self.SS, self.VS, self.UA, obs._values, *props, obs._signs,
             obs.S_hat, obs._dS, obs.v_hat, self.ofl, f.x, ctl._hist, ctl._params, ctl.F, ctl.K,
-            self.ring_t, self.ring_v, self.ring_s, self.S, self.v0, self.met, self.snap, h.addresses,
+            self.ring_t, self.ring_v, self.ring_s, self.S, self.met, self.snap, h.addresses,
             h.inputs, h.outputs, self.pst, self.track_slot, self.track_time, self.ipar, self.fpar,
             self.status,
         )  # fmt: skip
@@ -388,7 +379,7 @@ class CompiledGroup:
         count, h1 = self._regular_step(ts, count)
         ts = ts[:count]
         V = np.empty((count, sim.nv))
-        self.members[0].leader_states(ts, V)  # Simulation.leader_state at each instant
+        leader_states(sim.S, sim.v0, ts, V)  # Simulation.leader_state at each instant
         sim._leader_cache = (tick + (count - 1) * period, V[count - 1].copy())
         F = sim.F
         y0s = np.array([float(F @ V[k]) for k in range(count)])
@@ -505,7 +496,7 @@ def _warmup_args(n: int, nv: int) -> tuple[Any, ...]:
         f8(1), f8(1), f8((1, nv)), f8(1), f8((1, n)), f8((1, nv, nv)), f8((1, nv)), f8(1),
         f8((1, nv)), props, props, props, props, f8(1),
         f8((nv, nv)), f8((nv, nv)), f8(nv), f8(3), f8(n), f8(2), f8(5), f8(nv), f8(n),
-        i8.copy(), f8(2), i8.copy(), f8((nv, nv)), f8(nv), f8(len(FIELDS)), f8((1, len(FIELDS))),
+        i8.copy(), f8(2), i8.copy(), f8((nv, nv)), f8(len(FIELDS)), f8((1, len(FIELDS))),
         np.zeros(8, dtype=np.uint64), f8(1), f8(n), f8(2), np.zeros(1, dtype=np.int32), f8(1),
         ipar, f8(6), np.zeros(3, dtype=np.int64),
     )  # fmt: skip
