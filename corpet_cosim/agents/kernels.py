@@ -151,7 +151,9 @@ def expm_apply_into(
 
 
 @njit(cache=True)
-def leader_states(S: np.ndarray, v0: np.ndarray, ts: np.ndarray, V: np.ndarray) -> None:  # pragma: no cover
+def leader_states(
+    S: np.ndarray, v0: np.ndarray, ts: np.ndarray, V: np.ndarray
+) -> None:  # pragma: no cover - compiled
     """V[k] = expm(S t_k) v0, the leader's exact state at each t_k (``Simulation.leader_state``)."""
     for k in range(ts.shape[0]):
         V[k] = expm_apply(S * ts[k], v0)

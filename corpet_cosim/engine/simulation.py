@@ -492,15 +492,16 @@ class Simulation:
         t = self.tb.seconds(tick)
         group = self._compiled
         k = -1 if group is None else group.holds(tick)
-        if k >= 0:  # a compiled call ran this instant and kept its row
-            v, y0 = group.leader(k)  # type: ignore[union-attr]
+        held = group if k >= 0 else None  # a compiled call ran this instant and kept its row
+        if held is not None:
+            v, y0 = held.leader(k)
         else:
             v = self.leader_state(tick)
             y0 = float(self.F @ v)
         row = [t, *v.tolist(), y0]
         for f in self.followers.values():
-            if k >= 0 and f.name in group.index:  # type: ignore[union-attr]
-                row += group.row(f.name, k, y0)  # type: ignore[union-attr]
+            if held is not None and f.name in held.index:
+                row += held.row(f.name, k, y0)
                 continue
             f.observer.advance_to(t)
             x = self._read_plant(f, t)
