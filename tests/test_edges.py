@@ -199,3 +199,7 @@ def test_the_compiled_decision_of_the_decaying_threshold_is_the_python_one():
         elif kind == 3:
             assert fast0.decide((S_now, v_now), tau) == slow0.decide((S_now, v_now), tau)
     assert decisions[True] > 500 and decisions[False] > 500
+    # a rule set after construction is the one that decides
+    fast.trigger = make_trigger(PetmParams(delta_S=1e9, delta_v=1e9), "observer")
+    fast.ref = Broadcast(S, np.array([0.0, 1.0]), 0.0)
+    assert fast.decide((S, np.array([5.0, 5.0])), 1.0) is False

@@ -266,9 +266,11 @@ class ObserverChannel(Channel):
         self.target = receiver
         self.kind = stats.kind
         self._is_self = stats.kind == KIND_SELF
-        # the built-in decaying threshold (eq. (9)) decides in one compiled call
+        # the built-in decaying threshold (eq. (9)) decides in one compiled call (for the rule
+        # it was made for: a rule set later takes the generic cycle)
         trigger = self.trigger
         self._thresholds: tuple[Array, Array] | None = None
+        self._compiled_rule = trigger
         if type(trigger) is DecayingThreshold and len(trigger.deltas) == 2:
             self._thresholds = (np.array(trigger.deltas, dtype=float), np.array(trigger.gammas, dtype=float))
         self._out = np.empty(4)
@@ -285,7 +287,7 @@ class ObserverChannel(Channel):
 
     def decide(self, now: tuple[Array, Array], t: float) -> bool:
         thresholds = self._thresholds
-        if thresholds is None:
+        if thresholds is None or self.trigger is not self._compiled_rule:
             return super().decide(now, t)
         S_now, v_now = now
         ref: Broadcast = self.ref
