@@ -94,6 +94,13 @@ def input_error(agent: str, t: float) -> SimulationError:
     return SimulationError("the control input is not finite", agent=agent, time=t)
 
 
+def row_cells(x: Any, y0: float, U: float, u_applied: float, v_hat: Any, S_hat: Any) -> list[float]:
+    """A follower's cells of a signal row (``Simulation.signal_header``): y, e = y − y0, U_i,
+    the applied input, x2.., v̂_i, Ŝ_i — from the Python objects or from a compiled call."""
+    y = float(x[0])
+    return [y, y - y0, U, u_applied, *x[1:].tolist(), *v_hat.tolist(), *S_hat.ravel().tolist()]
+
+
 def plant_label(plant: Any) -> str:
     """The FMU file name of a plant (for messages), or its class name for a stand-in."""
     archive = getattr(plant, "archive", None)

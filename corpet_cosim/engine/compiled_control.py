@@ -427,16 +427,11 @@ class CompiledGroup:
         return self.V[k], float(self.y0s[k])
 
     def row(self, name: str, k: int, y0: float) -> list[float]:
-        """A follower's part of the signal row after instant k of the last call, as
-        ``Simulation._record`` reads it from the Python objects: y, e, U, u applied,
-        x2.., v̂, Ŝ."""
+        """A follower's cells of the signal row after instant k of the last call (what
+        ``Simulation._record`` reads from the Python objects otherwise)."""
         g = self.index[name]
-        x = self.XS[g, k]
-        y = float(x[0])
-        return [
-            y, y - y0, float(self.US[g, k]), float(self.UA[g, k]), *x[1:].tolist(),
-            *self.VS[g, k].tolist(), *self.SS[g, k].ravel().tolist(),
-        ]  # fmt: skip
+        U, applied = float(self.US[g, k]), float(self.UA[g, k])
+        return build.row_cells(self.XS[g, k], y0, U, applied, self.VS[g, k], self.SS[g, k])
 
     def _controls_pass(
         self, tick: int, ts: Array, ran: list[int], best: tuple[int, int, BaseException] | None

@@ -505,10 +505,8 @@ class Simulation:
                 continue
             f.observer.advance_to(t)
             x = self._read_plant(f, t)
-            row += [float(x[0]), float(x[0]) - y0, f.controller.last_output, f.u_applied]
-            row += x[1:].tolist()
-            row += f.observer.v_hat.tolist()
-            row += f.observer.S_hat.ravel().tolist()
+            obs = f.observer
+            row += build.row_cells(x, y0, f.controller.last_output, f.u_applied, obs.v_hat, obs.S_hat)
             if f.filter is not None:
                 row.append(f.filter.x_hat)
         self.recorder.signal(row)
