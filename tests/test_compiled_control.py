@@ -165,6 +165,10 @@ def test_preloading_gives_the_kernels_of_a_real_run(paper):
     assert len(compiled.controls.signatures) == 1
     warm_types = tuple(numba.typeof(a) for a in compiled_control.controls_warmup_args(1, 2))
     assert compiled.controls.signatures[0] == warm_types
+    # the group's state passes in one call
+    assert len(compiled.states.signatures) == 1
+    warm_types = tuple(numba.typeof(a) for a in compiled_control.states_warmup_args(1, 2))
+    assert compiled.states.signatures[0] == warm_types
 
 
 @pytest.mark.pure
@@ -278,3 +282,70 @@ def test_rows_of_a_compiled_group_beside_a_follower_on_its_own_clock(paper):
         np.testing.assert_array_equal(column, c.signals[name], err_msg=name)
     assert event_log(py_sim) == event_log(c_sim)
     assert _numbers(py.report) == _numbers(c.report)
+
+
+#: in-degrees 1, 1, 2 and 3: the observers have 2, 2, 3 and 4 tracks (rows of the group's arrays)
+RAGGED = {
+    "network.edges": [
+        {"from": "leader", "to": "f1", "period": 0.01},
+        {"from": "f1", "to": "f2", "period": 0.02},
+        {"from": "f1", "to": "f3", "period": 0.01},
+        {"from": "f2", "to": "f3", "period": 0.02},
+        {"from": "f3", "to": "f4", "period": 0.01},
+        {"from": "f2", "to": "f4", "period": 0.02},
+        {"from": "f1", "to": "f4", "period": 0.01},
+    ],
+    "network.latency": 0.0013,
+    "network.loss": 0.1,
+}
+
+
+def test_followers_of_different_in_degrees_run_their_state_passes_in_one_call(paper):
+    """The group's followers run their state passes in one ``_states`` call on rows of the
+    group's arrays (an observer's tracks are rows OFF[g] .. OFF[g + 1] - 1): with 2, 2, 3
+    and 4 tracks, over a lossy network (deliveries change the tracks between calls), the
+    run is the Python path's."""
+    loaded = load_scenario(SCENARIOS / "paper_matched_delay.yaml", RAGGED)
+    _, c, _ = _assert_identical(loaded, stop=2.0)
+    sim = Simulation(loaded, stop=0.05)
+    sim.run()
+    group = sim._compiled
+    assert group is not None and group.one_call
+    assert group.off.tolist() == [0, 2, 4, 7, 11]
+    # the observers' arrays are views of the group's rows, not copies
+    assert sim.followers["f4"].observer._values.base is group.VALUES
+    sim.close()
+    assert c.report["transmissions"]["observer"]["count"] > 0
+
+
+def test_a_kernel_raising_in_a_one_call_state_pass_names_the_follower_and_instant(paper, monkeypatch):
+    """When ``_states`` raises while follower g runs instant k, the error names g at t_k and
+    the followers after it run only to k − 1, as the Python path's order has it: ``_states``
+    is called again from g + 1 with k instants. The kernel raises for real: f3's observer
+    step is made to divide by zero (its max_step set to 0 in the group's row) from the third
+    call on, so it raises at the first instant where f3's observer must move."""
+    loaded = load_scenario(SCENARIOS / "paper_matched_delay.yaml")
+    sim = Simulation(loaded, stop=1.0)
+    group = sim._compiled
+    assert group is not None and group.one_call
+    real = group.states
+    calls = []
+
+    def stand_in(*args):
+        gstat = args[-1]
+        calls.append((float(args[0][0]), tuple(int(v) for v in gstat)))
+        if len(calls) == 3:
+            group.OFL[2, 1] = 0.0
+        real(*args)
+
+    monkeypatch.setattr(group, "states", stand_in)
+    with pytest.raises(CorpetError) as info:
+        sim.run()
+    sim.close()
+    t0, (start, count, _) = calls[2]
+    k = int(group.STATUS[2, 1])
+    assert start == 0 and 0 <= k < count
+    assert calls[3:] == [(t0, (3, k, -1))]  # again, from f4, for k instants
+    assert group.RAN.tolist() == [count, count, k, k]
+    assert "agent f3" in str(info.value) and "ZeroDivisionError" in str(info.value)
+    assert f"t = {t0 + 0.001 * k:g} s" in str(info.value)

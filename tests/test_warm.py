@@ -27,7 +27,7 @@ def test_a_cold_cache_starts_the_helper_once_and_it_fills_the_cache(tmp_path, mo
         time.sleep(0.2)
     assert done.exists()
     cached = {p.name.split("-")[0] for p in (tmp_path / "numba").rglob("*.nbi")}
-    assert {"kernels.observer_steps", "kernels.estimate_errors", "kernels.observer_compare"} <= cached
+    assert {"kernels.observer_steps_into", "kernels.estimate_errors", "kernels.observer_compare"} <= cached
     # a process that finds the cache warm starts no helper
     code = "from corpet_cosim.agents import warm; print(warm.start_helper() is None)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

@@ -46,7 +46,7 @@ from numba import njit
 from corpet_cosim.agents.kernels import (
     _dot, _matvec, _sat, _sign, estimate_errors, expm_apply, expm_apply_into, observer_steps_into,
 )
-from corpet_cosim.fmu.ccall import fmi2_do_step, fmi2_reals
+from corpet_cosim.fmu.ccall import fmi2_do_step, fmi2_reals, load_f64, store_f64, store_i32
 """
 
 # ------------------------------------------------------------------ the model itself
@@ -230,10 +230,10 @@ def _filter_step(x_hat, h, v, S, F, u_delayed, innovation):
 # status codes of _batch (engine/compiled_control.py turns them into the Python path's errors)
 BATCH = """
 def _batch(ts, y0s, V, dist, XS, SS, VS, UA, values, half0, full0, half1, full1, signs, S_hat, dS, v_hat, ofl,
-           x, hist, params, F, K, ring_t, ring_v, ring_s, S, met, snap,
-           addr, in_val, out_val, pst, track_i, track_t, ipar, fpar, status):
+           x, hist, params, F, K, ring_t, ring_v, ring_s, S, met, snap, addr, pst, ipar, fpar, status):
     # addr = (component, input refs, input values, output refs, output values, fmi2SetReal,
-    # fmi2DoStep, fmi2GetReal) as addresses; ofl = (observer time, max_step, kappa2);
+    # fmi2DoStep, fmi2GetReal, the call tracker's slot and time fields) as addresses (the
+    # value buffers are read and written through them); ofl = (observer time, max_step, kappa2);
     # ipar = (first tick, period, D ticks, n_in, n_out, tracker slot, instants, with a
     # disturbance: dist[k] its value at instant k, input 1);
     # fpar = (divergence limit, dt, tail start, u applied, last output, settling band);
@@ -273,8 +273,8 @@ def _batch(ts, y0s, V, dist, XS, SS, VS, UA, values, half0, full0, half1, full1,
             status[0] = 1
             return S_hat, v_hat
         if slot >= 0:
-            track_i[0] = slot
-            track_t[0] = pst[0]
+            store_i32(addr[8], slot)
+            store_f64(addr[9], 0, pst[0])
         if pst[1] != 0.0:
             st = fmi2_reals(addr[5], addr[0], addr[1], n_in, addr[2])
             if st > 1:
@@ -295,14 +295,14 @@ def _batch(ts, y0s, V, dist, XS, SS, VS, UA, values, half0, full0, half1, full1,
                 status[2] = st
                 return S_hat, v_hat
             for j in range(n_out):
-                if not math.isfinite(out_val[j]):
+                if not math.isfinite(load_f64(addr[4], j)):
                     status[0] = 5
                     status[2] = j
                     return S_hat, v_hat
         if slot >= 0:
-            track_i[0] = -1
+            store_i32(addr[8], -1)
         for j in range(n):
-            x[j] = out_val[j]
+            x[j] = load_f64(addr[4], j)
         y = x[0]
         if abs(y) > limit:
             status[0] = 6
@@ -335,12 +335,12 @@ def _batch(ts, y0s, V, dist, XS, SS, VS, UA, values, half0, full0, half1, full1,
                 if ring_s[0] == rcap:
                     ring_s[0] = 0
                 ring_s[1] -= 1
-            in_val[0] = fpar[3]
+            store_f64(addr[2], 0, fpar[3])
             pst[1] = 1.0
         if ipar[8] != 0:
             UA[k] = fpar[3]
         if ipar[7] != 0:
-            in_val[1] = dist[k]
+            store_f64(addr[2], 1, dist[k])
             pst[1] = 1.0
         # the metrics (engine/metrics.py, Metrics.add and add_observer)
         e = y - y0s[k]
@@ -367,6 +367,42 @@ def _batch(ts, y0s, V, dist, XS, SS, VS, UA, values, half0, full0, half1, full1,
         for j in range(met.shape[0]):
             snap[k, j] = met[j]
     return S_hat, v_hat
+"""
+
+
+# the state passes of a group's followers in one call (engine/compiled_control.py,
+# CompiledGroup): follower g's arrays are row g of the group's (its observer's tracks rows
+# OFF[g] .. OFF[g+1] - 1), and _batch runs on them as CompiledFollower.run would call it
+STATES = """
+def _states(ts, y0s, V, DIST, XS, SS, VS, UA, VALUES, OFF, HALF0, FULL0, HALF1, FULL1, SIGNS, SH, DSH, VH,
+            OFL, X, HIST, PARAMS, F, KK, RT, RV, RS, S, MET, SNAP, ADDR, PST, IPAR, FPAR, STATUS, RAN, gstat):
+    # followers gstat[0] .. G - 1 in order, each for gstat[1] instants, or, once one has failed
+    # at instant k, the followers after it for k (none when k = 0); gstat[2] = the last that
+    # failed (-1: none). gstat[0] names the follower running when a model raises.
+    G = X.shape[0]
+    for g in range(gstat[0], G):
+        gstat[0] = g
+        limit = gstat[1]
+        if limit == 0:
+            RAN[g] = 0
+            continue
+        IPAR[g, 6] = limit
+        a = OFF[g]
+        b = OFF[g + 1]
+        STATUS[g, 0] = 0
+        STATUS[g, 1] = 0
+        STATUS[g, 2] = 0
+        _batch(ts, y0s, V, DIST[g], XS[g], SS[g], VS[g], UA[g], VALUES[a:b], HALF0[a:b], FULL0[a:b],
+               HALF1[a:b], FULL1[a:b], SIGNS[a:b], SH[g], DSH[g], VH[g], OFL[g], X[g], HIST[g], PARAMS[g],
+               F, KK[g], RT[g], RV[g], RS[g], S, MET[g], SNAP[g], ADDR[g], PST[g], IPAR[g], FPAR[g],
+               STATUS[g])
+        if STATUS[g, 0] != 0:
+            RAN[g] = STATUS[g, 1]
+            gstat[1] = STATUS[g, 1]
+            gstat[2] = g
+        else:
+            RAN[g] = limit
+    gstat[0] = G
 """
 
 
@@ -592,7 +628,7 @@ def generate(model: ControllerModel, scheme: str) -> str:
     parts += [reference_part(model), CONTROL]
     if model.n == 1:
         parts.append(FILTER_STEP)
-    parts.append(BATCH)
+    parts += [BATCH, STATES]
     group = PREDICT_GROUP_SCALAR.replace("{scheme}", scheme) if model.n == 1 else PREDICT_GROUP_VECTOR
     parts += [group, CONTROLS]
     return module_source(parts, model.summary(scheme))

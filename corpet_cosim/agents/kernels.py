@@ -183,31 +183,6 @@ def _stage(
 
 
 @njit(cache=True)
-def observer_steps(
-    values: np.ndarray,
-    half: np.ndarray,
-    full: np.ndarray,
-    signs: np.ndarray,
-    S_hat: np.ndarray,
-    dS: np.ndarray,
-    v_hat: np.ndarray,
-    kappa2: float,
-    h: float,
-    n_steps: int,
-) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover - compiled
-    """``n_steps`` RK4 steps of paper eq. (7) with Ŝ linear (eq. (6)) and exact extrapolations.
-
-    ``values[m]`` is the extrapolation v̄ of track m at the current time, ``half[m]`` and
-    ``full[m]`` its propagators over h/2 and h, ``signs[m]`` its weight in the coupling
-    (a_ij for neighbours, −Σ_j a_ij for the follower's own last broadcast).
-    """
-    S = S_hat.copy()
-    v = v_hat.copy()
-    observer_steps_into(values, half, full, signs, S, dS, v, kappa2, h, n_steps, np.empty((10, v.shape[0])))
-    return S, v
-
-
-@njit(cache=True)
 def observer_steps_into(
     values: np.ndarray,
     half: np.ndarray,
@@ -221,8 +196,14 @@ def observer_steps_into(
     n_steps: int,
     work: np.ndarray,
 ) -> None:  # pragma: no cover - compiled
-    """:func:`observer_steps` on Ŝ = ``S`` and v̂ = ``v`` in place, with ``work`` (10 × nv)
-    as its scratch (compiled control steps every instant without allocating)."""
+    """``n_steps`` RK4 steps of paper eq. (7) with Ŝ linear (eq. (6)) and exact extrapolations,
+    on Ŝ = ``S`` and v̂ = ``v`` in place, with ``work`` (10 × nv) as scratch.
+
+    ``values[m]`` is the extrapolation v̄ of track m at the current time, ``half[m]`` and
+    ``full[m]`` its propagators over h/2 and h, ``signs[m]`` its weight in the coupling
+    (a_ij for neighbours, −Σ_j a_ij for the follower's own last broadcast). In place because
+    compiled control keeps views of an observer's arrays (``engine/compiled_control.py``).
+    """
     m, nv = values.shape
     w0 = work[0]
     wm = work[1]
@@ -378,6 +359,8 @@ class CompiledModel:
     batch: Callable[..., Any] | None = None
     #: ``_controls``: the control law of a group at the instants of a state pass
     controls: Callable[..., Any] | None = None
+    #: ``_states``: the state passes of a group's followers in one call
+    states: Callable[..., Any] | None = None
 
 
 _COMPILED: dict[str, CompiledModel] = {}
@@ -459,6 +442,7 @@ def compile_model(model: ControllerModel, scheme: str) -> CompiledModel:
             source=source,
             batch=namespace.get("_batch"),
             controls=namespace.get("_controls"),
+            states=namespace.get("_states"),
         )
         _COMPILED[name] = compiled
     return compiled

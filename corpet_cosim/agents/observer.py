@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from corpet_cosim.agents.kernels import expm_apply, expm_matrix, observer_steps
+from corpet_cosim.agents.kernels import expm_apply, expm_matrix, observer_steps_into
 
 Array = NDArray[np.float64]
 
@@ -90,6 +90,7 @@ class DistributedObserver:
         self._last_h = -1.0
         self._last_props: tuple[Array, Array] = (np.zeros(0), np.zeros(0))
         self._dS = np.zeros((nv, nv))
+        self._work = np.empty((10, nv))  # the observer step's scratch
         self._refresh_rate()
 
     # ---------------------------------------------------------------- events
@@ -121,7 +122,7 @@ class DistributedObserver:
         acc = np.zeros((self.nv, self.nv))
         for sign, b in zip(self._signs, self._broadcasts, strict=True):
             acc += sign * b.S_hat
-        self._dS = self.kappa1 * acc
+        np.multiply(self.kappa1, acc, out=self._dS)  # in place: compiled control holds a view
 
     # ----------------------------------------------------------- integration
     def _propagators(self, h: float) -> tuple[Array, Array]:
@@ -147,9 +148,11 @@ class DistributedObserver:
         n = max(1, math.ceil(span / self.max_step - 1e-9))
         h = span / n
         half, full = self._last_props if h == self._last_h else self._propagators(h)
-        self.S_hat, self.v_hat = observer_steps(
-            self._values, half, full, self._signs, self.S_hat, self._dS, self.v_hat, self.kappa2, h, n
-        )
+        # in place (compiled control keeps views of S_hat and v_hat: engine/compiled_control.py)
+        observer_steps_into(
+            self._values, half, full, self._signs, self.S_hat, self._dS, self.v_hat, self.kappa2, h, n,
+            self._work,
+        )  # fmt: skip
         self.t = t
 
     def self_extrapolation(self, t: float) -> Array:

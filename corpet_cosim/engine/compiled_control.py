@@ -123,11 +123,6 @@ class CompiledFollower:
         self.VS = np.zeros((1, nv))
         self.UA = np.zeros(1)
         self.pre = np.zeros(len(FIELDS))  # the metrics before the current call
-        dummy = np.zeros(1)
-        self.track_slot = (
-            handles.track_slot if handles.track_slot is not None else np.zeros(1, dtype=np.int32)
-        )
-        self.track_time = handles.track_time if handles.track_time is not None else dummy
         self._take_delay_line()
 
     def _take_delay_line(self) -> None:
@@ -217,9 +212,8 @@ class CompiledFollower:
         return self.batch(
             ts, y0s, V, self.dist, self.XS, self.SS, self.VS, self.UA, obs._values, *props, obs._signs,
             obs.S_hat, obs._dS, obs.v_hat, self.ofl, f.x, ctl._hist, ctl._params, ctl.F, ctl.K,
-            self.ring_t, self.ring_v, self.ring_s, self.S, self.met, self.snap, h.addresses,
-            h.inputs, h.outputs, self.pst, self.track_slot, self.track_time, self.ipar, self.fpar,
-            self.status,
+            self.ring_t, self.ring_v, self.ring_s, self.S, self.met, self.snap, h.addresses, self.pst,
+            self.ipar, self.fpar, self.status,
         )  # fmt: skip
 
     def _disturbances(self, ts: Array, count: int) -> tuple[int, _InstantError | None]:
@@ -269,6 +263,7 @@ class CompiledGroup:
         ]
         self.period = sim.tb.ticks(sim.sc.time.control_period)
         self.max_step = sim.sc.observer.max_step
+        self.one_call = False
         self.two_pass = self._stack()
         #: rows at record instants inside a call come from what its two passes stored
         #: (:meth:`row`), so a record event does not end a call (set by the Simulation when
@@ -330,7 +325,142 @@ class CompiledGroup:
             m.XS, m.SS, m.VS, m.UA = self.XS[g], self.SS[g], self.VS[g], self.UA[g]
         #: at most this many instants a call: a state pass's releases were pushed before it
         self.max_state = min((m.f.delay_ticks - 1) // self.period + 1 for m in members)
+        self.states = first.ctl.model.compiled.states
+        #: the state passes in one call (``_states``) when no follower has a disturbance input
+        #: (evaluated in Python per instant); else one call per follower
+        self.one_call = self.states is not None and all(m.f.disturbance is None for m in members)
+        if self.one_call:
+            self._stack_states()
         return True
+
+    def _stack_states(self) -> None:
+        """The followers' arrays of ``_batch`` as rows of the group's, for ``_states``: each
+        follower's (and its observer's and metrics') arrays become views of its row, so the
+        Python objects and the compiled call share them; the scalars the Python path keeps
+        as attributes (observer and plant time, applied input, inputs dirty) are copied
+        around each call (:meth:`_state_passes`)."""
+        members = self.members
+        G = len(members)
+        first = members[0].f
+        nv, n, cap, nf = self.sim.nv, first.n, self.capacity, len(FIELDS)
+        observers = [m.f.observer for m in members]
+        tracks = [o._values.shape[0] for o in observers]
+        self.off = np.zeros(G + 1, dtype=np.int64)
+        self.off[1:] = np.cumsum(tracks)
+        M = int(self.off[-1])
+        self.VALUES, self.SIGNS = np.zeros((M, nv)), np.zeros(M)
+        self.HALF0, self.FULL0, self.HALF1, self.FULL1 = (np.zeros((M, nv, nv)) for _ in range(4))
+        self.SH, self.DSH, self.VH = np.zeros((G, nv, nv)), np.zeros((G, nv, nv)), np.zeros((G, nv))
+        self.OFL, self.X, self.MET = np.zeros((G, 3)), np.zeros((G, n)), np.zeros((G, nf))
+        self.SNAP, self.PRE = np.zeros((G, cap, nf)), np.zeros((G, nf))
+        self.ADDR = np.zeros((G, 10), dtype=np.uint64)
+        self.PST, self.FPAR = np.zeros((G, 2)), np.zeros((G, 6))
+        self.IPAR = np.zeros((G, 9), dtype=np.int64)
+        self.STATUS = np.zeros((G, 3), dtype=np.int64)
+        self.DIST = np.zeros((G, 1))
+        self.RAN = np.zeros(G, dtype=np.int64)
+        self.gstat = np.zeros(3, dtype=np.int64)
+        for g, (m, o) in enumerate(zip(members, observers, strict=True)):
+            a, b = int(self.off[g]), int(self.off[g + 1])
+            f = m.f
+            self.VALUES[a:b], o._values = o._values, self.VALUES[a:b]
+            self.SIGNS[a:b], o._signs = o._signs, self.SIGNS[a:b]
+            self.SH[g], o.S_hat = o.S_hat, self.SH[g]
+            self.DSH[g], o._dS = o._dS, self.DSH[g]
+            self.VH[g], o.v_hat = o.v_hat, self.VH[g]
+            self.X[g], f.x = f.x, self.X[g]
+            self.MET[g], m.met = m.met, self.MET[g]
+            assert isinstance(f.metrics, ArrayMetrics)
+            f.metrics.values = m.met
+            m.snap, m.pre, m.dist = self.SNAP[g], self.PRE[g], self.DIST[g]
+            self.ADDR[g] = m.handles.addresses
+            self.OFL[g], m.ofl = m.ofl, self.OFL[g]
+            self.PST[g], m.pst = m.pst, self.PST[g]
+            self.FPAR[g], m.fpar = m.fpar, self.FPAR[g]
+            self.IPAR[g], m.ipar = m.ipar, self.IPAR[g]
+            m.ipar[8] = 1  # always the state pass
+            m.status = self.STATUS[g]
+        self.observers = observers
+        self.plants: list[Any] = [m.f.plant for m in members]
+        self.followers = [m.f for m in members]
+        #: the propagators last copied into HALF0/FULL0 and HALF1/FULL1, per follower (the
+        #: observer's cached pairs: copied again only when it hands out another)
+        self.props0: list[Any] = [None] * G
+        self.props1: list[Any] = [None] * G
+
+    def _state_passes(
+        self, tick: int, count: int, ts: Array, y0s: Array, V: Array, h1: float | None, ran: list[int]
+    ) -> tuple[int, int, BaseException] | None:
+        """Every follower's state pass in one ``_states`` call, as the loop over
+        :meth:`CompiledFollower.run` in :meth:`run` does them: fills ``ran``, returns the
+        last failure (instant, follower, error), which is the earliest."""
+        observers, plants = self.observers, self.plants
+        OFL, PST, FPAR, off = self.OFL, self.PST, self.FPAR, self.off
+        OFL[:, 0] = [o.t for o in observers]
+        PST[:, 0] = [p.time for p in plants]
+        PST[:, 1] = [1.0 if p._inputs_dirty else 0.0 for p in plants]
+        FPAR[:, 3] = [f.u_applied for f in self.followers]
+        self.IPAR[:, 0] = tick
+        self.PRE[:] = self.MET
+        t0 = float(ts[0])
+        props0, props1 = self.props0, self.props1
+        for g, o in enumerate(observers):  # the propagators CompiledFollower.run would pass
+            span = t0 - o.t
+            if span > 0.0:
+                steps = max(1, math.ceil(span / o.max_step - 1e-9))
+                props = o._propagators(span / steps)
+                if props is not props0[g]:
+                    a, b = off[g], off[g + 1]
+                    self.HALF0[a:b], self.FULL0[a:b] = props
+                    props0[g] = props
+            if count > 1 and h1 is not None:
+                props = o._propagators(h1)
+                if props is not props1[g]:
+                    a, b = off[g], off[g + 1]
+                    self.HALF1[a:b], self.FULL1[a:b] = props
+                    props1[g] = props
+        gstat, STATUS, members = self.gstat, self.STATUS, self.members
+        states = self.states
+        assert states is not None  # one_call
+        #: the last failure: (instant, follower, the model's exception or None for a status)
+        last: tuple[int, int, BaseException | None] | None = None
+        gstat[:] = (0, count, -1)
+        while int(gstat[0]) < len(members):
+            raised: BaseException | None = None
+            try:
+                states(
+                    ts, y0s, V, self.DIST, self.XS, self.SS, self.VS, self.UA, self.VALUES, off, self.HALF0,
+                    self.FULL0, self.HALF1, self.FULL1, self.SIGNS, self.SH, self.DSH, self.VH, OFL, self.X,
+                    self.hist, self.params, self.sim.F, self.K, self.ring_t, self.ring_v, self.ring_s,
+                    self.sim.S, self.MET, self.SNAP, self.ADDR, PST, self.IPAR, FPAR, STATUS, self.RAN, gstat,
+                )  # fmt: skip
+            except (ArithmeticError, ValueError) as exc:  # a model evaluated outside its domain
+                raised = exc
+            failed = int(gstat[2])
+            if failed >= 0 and (last is None or failed > last[1]):
+                last = (int(STATUS[failed, 1]), failed, None)
+            if raised is None:
+                break
+            g = int(gstat[0])
+            k = int(STATUS[g, 1])
+            self.RAN[g] = k
+            last = (k, g, raised)
+            gstat[:] = (g + 1, k, -1)
+        ran[:] = self.RAN.tolist()
+        for o, t in zip(observers, OFL[:, 0].tolist(), strict=True):
+            o.t = t
+        for p, t, dirty in zip(plants, PST[:, 0].tolist(), PST[:, 1].tolist(), strict=True):
+            p.time = t
+            p._inputs_dirty = dirty != 0.0
+        for f, u in zip(self.followers, FPAR[:, 3].tolist(), strict=True):
+            f.u_applied = u
+        if last is None:
+            return None
+        k, g, exc = last  # its error, from the Python objects as they are now (the plant's time)
+        t = float(ts[k])
+        if exc is not None:
+            return k, g, build.model_error(exc, members[g].f.name, t)
+        return k, g, members[g]._error(int(STATUS[g, 0]), k, t)
 
     def horizon(self, tick: int) -> int:
         """How many control instants from ``tick`` run before any other process acts: up
@@ -388,16 +518,19 @@ class CompiledGroup:
         two_pass = self.two_pass
         ran = [0] * len(self.members)
         best: tuple[int, int, BaseException] | None = None
-        for p, member in enumerate(self.members):
-            limit = count if best is None else best[0]
-            if limit == 0:
-                continue
-            try:
-                member.run(tick, limit, ts, y0s, V, h1, state_pass=two_pass)
-                ran[p] = limit
-            except _InstantError as failure:
-                ran[p] = failure.k
-                best = (failure.k, p, failure.error)
+        if two_pass and self.one_call:
+            best = self._state_passes(tick, count, ts, y0s, V, h1, ran)
+        else:
+            for p, member in enumerate(self.members):
+                limit = count if best is None else best[0]
+                if limit == 0:
+                    continue
+                try:
+                    member.run(tick, limit, ts, y0s, V, h1, state_pass=two_pass)
+                    ran[p] = limit
+                except _InstantError as failure:
+                    ran[p] = failure.k
+                    best = (failure.k, p, failure.error)
         if two_pass:
             best = self._controls_pass(tick, ts, ran, best)
         if best is None:
@@ -446,6 +579,7 @@ class CompiledGroup:
             else:
                 lim[p] = min(ran[p], best[0] + 1 if p < best[1] else best[0])
             self.last[p] = members[p].ctl.last_output
+        self.params[:, 0] = [m.ctl._head for m in members]
         status = self.status
         status[:] = 0
         failure: tuple[int, int, BaseException] | None = None
@@ -492,8 +626,7 @@ def _warmup_args(n: int, nv: int) -> tuple[Any, ...]:
         f8((1, nv)), props, props, props, props, f8(1),
         f8((nv, nv)), f8((nv, nv)), f8(nv), f8(3), f8(n), f8(2), f8(5), f8(nv), f8(n),
         i8.copy(), f8(2), i8.copy(), f8((nv, nv)), f8(len(FIELDS)), f8((1, len(FIELDS))),
-        np.zeros(8, dtype=np.uint64), f8(1), f8(n), f8(2), np.zeros(1, dtype=np.int32), f8(1),
-        ipar, f8(6), np.zeros(3, dtype=np.int64),
+        np.zeros(10, dtype=np.uint64), f8(2), ipar, f8(6), np.zeros(3, dtype=np.int64),
     )  # fmt: skip
 
 
@@ -505,6 +638,23 @@ def controls_warmup_args(n: int, nv: int) -> tuple[Any, ...]:
         f8((2, 1, n)), f8((2, 1, nv, nv)), f8((2, 1, nv)), f8((2, 2)), f8((2, 5)), f8(nv), f8((2, n)),
         i8((2, 2), dtype=np.int64), f8((2, 2)), i8((2, 2), dtype=np.int64), f8(2), f8((2, 1)),
         i8(2, dtype=np.int64), 0, 1, i8(2, dtype=np.int64), i8(3, dtype=np.int64),
+    )  # fmt: skip
+
+
+def states_warmup_args(n: int, nv: int) -> tuple[Any, ...]:
+    """Arguments of ``_states`` with the types of a real call and no follower to run."""
+    f8 = np.zeros
+    i8 = np.zeros
+    nf = len(FIELDS)
+    gstat = np.array([1, 0, -1], dtype=np.int64)  # follower 1 of 1: returns at once
+    props = f8((1, nv, nv))
+    return (
+        f8(1), f8(1), f8((1, nv)), f8((1, 1)), f8((1, 1, n)), f8((1, 1, nv, nv)), f8((1, 1, nv)), f8((1, 1)),
+        f8((1, nv)), i8(2, dtype=np.int64), props, props, props, props, f8(1), f8((1, nv, nv)),
+        f8((1, nv, nv)), f8((1, nv)), f8((1, 3)), f8((1, n)), f8((1, 2)), f8((1, 5)), f8(nv), f8((1, n)),
+        i8((1, 2), dtype=np.int64), f8((1, 2)), i8((1, 2), dtype=np.int64), f8((nv, nv)), f8((1, nf)),
+        f8((1, 1, nf)), i8((1, 10), dtype=np.uint64), f8((1, 2)), i8((1, 9), dtype=np.int64), f8((1, 6)),
+        i8((1, 3), dtype=np.int64), i8(1, dtype=np.int64), gstat,
     )  # fmt: skip
 
 
@@ -531,3 +681,6 @@ def preload(loaded: Any) -> None:
         controls = model.compiled.controls
         if controls is not None:
             controls(*controls_warmup_args(n, nv))
+        states = model.compiled.states
+        if states is not None:
+            states(*states_warmup_args(n, nv))

@@ -7,6 +7,10 @@ arguments (component, value references, values) are addresses too.
 
     fmi2_reals(function, component, vr, n, values) -> status    # fmi2SetReal / fmi2GetReal
     fmi2_do_step(function, component, t, h, no_set_prior) -> status
+    load_f64(address, k) -> float; store_f64(address, k, value); store_i32(address, value)
+
+The last three read and write the plant's value buffers (and the call tracker's fields)
+by address, so a compiled caller needs no array object for them.
 """
 
 from __future__ import annotations
@@ -52,5 +56,45 @@ def fmi2_do_step(typingctx: Any, function: Any, component: Any, t: Any, h: Any, 
         fnty = ir.FunctionType(_I32, [_I8P, ir.DoubleType(), ir.DoubleType(), _I32])
         target = builder.inttoptr(fn, fnty.as_pointer())
         return builder.call(target, [builder.inttoptr(comp, _I8P), time, step, no_set_prior])
+
+    return sig, codegen
+
+
+@intrinsic
+def load_f64(typingctx: Any, address: Any, index: Any) -> Any:
+    """``((double*) address)[index]``: a plant's output buffer read by its address."""
+    sig = types.float64(types.uint64, types.int64)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        base, k = args
+        ptr = builder.gep(builder.inttoptr(base, ir.DoubleType().as_pointer()), [k])
+        return builder.load(ptr)
+
+    return sig, codegen
+
+
+@intrinsic
+def store_f64(typingctx: Any, address: Any, index: Any, value: Any) -> Any:
+    """``((double*) address)[index] = value``: a plant's input buffer (or the call tracker's
+    time) written by its address."""
+    sig = types.void(types.uint64, types.int64, types.float64)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        base, k, v = args
+        builder.store(v, builder.gep(builder.inttoptr(base, ir.DoubleType().as_pointer()), [k]))
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@intrinsic
+def store_i32(typingctx: Any, address: Any, value: Any) -> Any:
+    """``*(int32_t*) address = value``: the call tracker's slot written by its address."""
+    sig = types.void(types.uint64, types.int64)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        base, v = args
+        builder.store(builder.trunc(v, _I32), builder.inttoptr(base, _I32.as_pointer()))
+        return context.get_dummy_value()
 
     return sig, codegen
