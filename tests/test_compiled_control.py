@@ -349,3 +349,76 @@ def test_a_kernel_raising_in_a_one_call_state_pass_names_the_follower_and_instan
     assert group.RAN.tolist() == [count, count, k, k]
     assert "agent f3" in str(info.value) and "ZeroDivisionError" in str(info.value)
     assert f"t = {t0 + 0.001 * k:g} s" in str(info.value)
+
+
+def _split_in_two(monkeypatch):
+    """Groups of two or more followers compute their control law in two halves (the second in
+    a helper thread); returns the outcomes of the halves' calls (True: neither failed)."""
+    monkeypatch.setattr(compiled_control, "SPLIT_FOLLOWERS", 2)
+    monkeypatch.setattr(compiled_control, "_cores", lambda: 2)
+    outcomes = []
+    halves = compiled_control.CompiledGroup._controls_in_halves
+
+    def counted(self, tick):
+        ok = halves(self, tick)
+        outcomes.append(ok)
+        return ok
+
+    monkeypatch.setattr(compiled_control.CompiledGroup, "_controls_in_halves", counted)
+    return outcomes
+
+
+@pytest.mark.parametrize("variant", ["clean", "latency, jitter and loss"])
+def test_the_control_law_in_two_threads_is_the_one_calls(paper, monkeypatch, variant):
+    """f1, f2 in this thread and f3, f4 in the helper: the followers are independent, so the
+    run is the Python path's, bit for bit; the helper thread ends with each run."""
+    import threading
+
+    outcomes = _split_in_two(monkeypatch)
+    loaded = load_scenario(SCENARIOS / "paper_matched_delay.yaml", VARIANTS[variant])
+    _assert_identical(loaded, stop=2.0)
+    assert len(outcomes) > 100 and all(outcomes)
+    assert not [t for t in threading.enumerate() if t.name.startswith("corpet-controls")]
+
+
+@pytest.mark.parametrize(
+    ("model", "message"),
+    [
+        ("x + 0.1*sin(x) + sqrt(x + 0.9)", "the control input is not finite"),
+        ("x + 0.1*sin(x) + 0.01/(x + 1.2)", "ZeroDivisionError"),
+    ],
+)
+def test_a_failure_in_either_half_is_found_as_the_one_call_finds_it(paper, monkeypatch, model, message):
+    """f4 (in the helper's half) fails at t = 0: everything the halves changed is put back and
+    the one call runs, so the error, its follower and the metrics are the Python path's."""
+    outcomes = _split_in_two(monkeypatch)
+    loaded = load_scenario(SCENARIOS / "paper_matched_delay.yaml", {"followers.defaults.model": model})
+    _, _, error = _assert_identical(loaded, stop=1.0, expect_error=True)
+    assert "agent f4" in str(error) and message in str(error)
+    assert outcomes == [False]
+
+
+def test_halves_that_fail_leave_the_groups_arrays_as_they_were(paper, monkeypatch):
+    """A failure in either half puts back everything the two calls changed (histories and
+    their heads, delay lines, last and kept inputs) before the one call looks for it: here f4's
+    gain is made NaN after 1 s, so the helper's half fails at the first instant of the next
+    call while f1, f2 run all of theirs."""
+    _split_in_two(monkeypatch)
+    loaded = load_scenario(SCENARIOS / "paper_matched_delay.yaml")
+    sim = Simulation(loaded, stop=2.0)
+    sim.run(until=1.0)
+    group = sim._compiled
+    assert group is not None and group.halves is not None
+    tick = int(sim.env.now)
+    group.lim[:] = 5
+    before = [a.copy() for a in group._changed]
+    assert group._controls_in_halves(tick)  # both halves ran 5 instants: arrays changed
+    assert any(not np.array_equal(a, b) for a, b in zip(group._changed, before, strict=True))
+    for a, b in zip(group._changed, before, strict=True):
+        a[...] = b
+    group.K[3, :] = math.nan
+    assert not group._controls_in_halves(tick)
+    for a, b in zip(group._changed, before, strict=True):
+        np.testing.assert_array_equal(a, b)
+    group.release()
+    sim.close()

@@ -608,13 +608,19 @@ def symbolic_level_lines(level: JetLevel, n: int) -> list[str]:
     return lines
 
 
+#: compiled without the GIL: the control law of a large group runs in two threads, each on
+#: half of its followers (engine/compiled_control.py)
+NOGIL = ("_controls",)
+
+
 def module_source(parts: list[str], summary: str) -> str:
     """A module of the generated functions, each JIT-compiled with numba's disk cache."""
     lines: list[str] = []
     for part in parts:
         for line in part.strip("\n").split("\n"):
             if line.startswith("def "):  # every top-level function is compiled
-                lines += ["", "", "@njit(cache=True)"]
+                name = line[4:].split("(", 1)[0]
+                lines += ["", "", "@njit(cache=True, nogil=True)" if name in NOGIL else "@njit(cache=True)"]
             lines.append(line)
     return HEADER.format(summary=summary) + "\n".join(lines) + "\n"
 

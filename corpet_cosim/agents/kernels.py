@@ -403,7 +403,7 @@ def _load_module(name: str, make_source: Callable[[], str]) -> tuple[dict[str, A
     if folder is None:  # no disk cache: numba cannot cache functions without a file
         source = make_source()
         namespace: dict[str, Any] = {"__name__": name}
-        code = source.replace("@njit(cache=True)", "@njit")
+        code = source.replace("@njit(cache=True, ", "@njit(").replace("@njit(cache=True)", "@njit")
         exec(compile(code, f"<{name}>", "exec"), namespace)  # generated code only
         return namespace, source
     path = folder / f"{name}.py"

@@ -27,6 +27,8 @@ instant), so a failed run reports what the Python path would have.
 from __future__ import annotations
 
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -50,6 +52,17 @@ Array = NDArray[np.float64]
 #: control instants per compiled call, at most, summed over the group's followers (a stop
 #: request is seen between calls)
 WORK_PER_CALL = 65536
+#: a two-pass group of at least this many followers computes its control law in two threads
+#: (``CompiledGroup._controls_in_halves``) when the process may use two cores; ``SPLIT =
+#: False`` turns that off (a sweep's points do: its workers use the cores already)
+SPLIT_FOLLOWERS = 32
+SPLIT = True
+
+
+def _cores() -> int:
+    """The cores this process may run on."""
+    affinity = getattr(os, "sched_getaffinity", None)
+    return len(affinity(0)) if affinity is not None else os.cpu_count() or 1
 _NOTHING = np.zeros((1, 1, 1))
 
 
@@ -264,6 +277,9 @@ class CompiledGroup:
         self.period = sim.tb.ticks(sim.sc.time.control_period)
         self.max_step = sim.sc.observer.max_step
         self.one_call = False
+        #: the arguments of the control law's two halves (:meth:`_split`), or None
+        self.halves: tuple[Any, Any] | None = None
+        self._pool: ThreadPoolExecutor | None = None
         self.two_pass = self._stack()
         #: rows at record instants inside a call come from what its two passes stored
         #: (:meth:`row`), so a record event does not end a call (set by the Simulation when
@@ -325,6 +341,7 @@ class CompiledGroup:
             m.XS, m.SS, m.VS, m.UA = self.XS[g], self.SS[g], self.VS[g], self.UA[g]
         #: at most this many instants a call: a state pass's releases were pushed before it
         self.max_state = min((m.f.delay_ticks - 1) // self.period + 1 for m in members)
+        self._split(G)
         self.states = first.ctl.model.compiled.states
         #: the state passes in one call (``_states``) when no follower has a disturbance input
         #: (evaluated in Python per instant); else one call per follower
@@ -332,6 +349,26 @@ class CompiledGroup:
         if self.one_call:
             self._stack_states()
         return True
+
+    def _split(self, G: int) -> None:
+        """The control law in two halves when the group is large and a second core is free
+        (:data:`SPLIT_FOLLOWERS`): the arguments of each half's ``_controls`` call, views of
+        the group's arrays, and the arrays the calls change (saved before them)."""
+        if not SPLIT or G < SPLIT_FOLLOWERS or _cores() < 2:
+            return
+        h = G // 2
+        whole = (self.XS, self.SS, self.VS, self.hist, self.params, self.sim.F, self.K, self.ring_t)
+        rest = (self.ring_v, self.ring_s, self.last, self.US, self.lim)
+
+        def half(part: slice, status: Array) -> tuple[tuple[Any, ...], tuple[Any, ...]]:
+            head = tuple(a if a is self.sim.F else a[part] for a in whole) + tuple(a[part] for a in rest)
+            return head, (self.delays[part], status)
+
+        self.halves = (
+            half(slice(0, h), np.zeros(3, dtype=np.int64)),
+            half(slice(h, G), np.zeros(3, dtype=np.int64)),
+        )
+        self._changed = [self.hist, self.params, self.ring_t, self.ring_v, self.ring_s, self.last, self.US]
 
     def _stack_states(self) -> None:
         """The followers' arrays of ``_batch`` as rows of the group's, for ``_states``: each
@@ -388,6 +425,26 @@ class CompiledGroup:
         self.props0: list[Any] = [None] * G
         self.props1: list[Any] = [None] * G
 
+    def _propagators(self, t0: float, h1: float | None) -> None:
+        """Into the rows: the propagators :meth:`CompiledFollower.run` would pass, asked of
+        each observer in the same order (its cache keeps the first pair of a step length)."""
+        off, props0, props1 = self.off, self.props0, self.props1
+        for g, o in enumerate(self.observers):
+            span = t0 - o.t
+            if span > 0.0:
+                steps = max(1, math.ceil(span / o.max_step - 1e-9))
+                props = o._propagators(span / steps)
+                if props is not props0[g]:
+                    a, b = off[g], off[g + 1]
+                    self.HALF0[a:b], self.FULL0[a:b] = props
+                    props0[g] = props
+            if h1 is not None:
+                props = o._propagators(h1)
+                if props is not props1[g]:
+                    a, b = off[g], off[g + 1]
+                    self.HALF1[a:b], self.FULL1[a:b] = props
+                    props1[g] = props
+
     def _state_passes(
         self, tick: int, count: int, ts: Array, y0s: Array, V: Array, h1: float | None, ran: list[int]
     ) -> tuple[int, int, BaseException] | None:
@@ -402,23 +459,7 @@ class CompiledGroup:
         FPAR[:, 3] = [f.u_applied for f in self.followers]
         self.IPAR[:, 0] = tick
         self.PRE[:] = self.MET
-        t0 = float(ts[0])
-        props0, props1 = self.props0, self.props1
-        for g, o in enumerate(observers):  # the propagators CompiledFollower.run would pass
-            span = t0 - o.t
-            if span > 0.0:
-                steps = max(1, math.ceil(span / o.max_step - 1e-9))
-                props = o._propagators(span / steps)
-                if props is not props0[g]:
-                    a, b = off[g], off[g + 1]
-                    self.HALF0[a:b], self.FULL0[a:b] = props
-                    props0[g] = props
-            if count > 1 and h1 is not None:
-                props = o._propagators(h1)
-                if props is not props1[g]:
-                    a, b = off[g], off[g + 1]
-                    self.HALF1[a:b], self.FULL1[a:b] = props
-                    props1[g] = props
+        self._propagators(float(ts[0]), h1 if count > 1 else None)
         gstat, STATUS, members = self.gstat, self.STATUS, self.members
         states = self.states
         assert states is not None  # one_call
@@ -456,10 +497,10 @@ class CompiledGroup:
             f.u_applied = u
         if last is None:
             return None
-        k, g, exc = last  # its error, from the Python objects as they are now (the plant's time)
+        k, g, cause = last  # its error, from the Python objects as they are now (the plant's time)
         t = float(ts[k])
-        if exc is not None:
-            return k, g, build.model_error(exc, members[g].f.name, t)
+        if cause is not None:
+            return k, g, build.model_error(cause, members[g].f.name, t)
         return k, g, members[g]._error(int(STATUS[g, 0]), k, t)
 
     def horizon(self, tick: int) -> int:
@@ -583,24 +624,71 @@ class CompiledGroup:
         status = self.status
         status[:] = 0
         failure: tuple[int, int, BaseException] | None = None
+        if self.halves is not None and self._controls_in_halves(tick):
+            pass  # no failure in either half: the one call's result
+        else:
+            failure = self._controls_once(tick, ts)
+        for p, member in enumerate(members):
+            member.ctl._head = int(self.params[p, 0])
+            member.ctl.last_output = float(self.last[p])
+        return failure if failure is not None else best
+
+    def _controls_once(self, tick: int, ts: Array) -> tuple[int, int, BaseException] | None:
+        """``_controls`` for the whole group in this thread; its failure, if any."""
+        members = self.members
+        status = self.status
+        status[:] = 0
         try:
             self.controls(
                 self.XS, self.SS, self.VS, self.hist, self.params, self.sim.F, self.K, self.ring_t,
-                self.ring_v, self.ring_s, self.last, self.US, lim, tick, self.period, self.delays, status,
+                self.ring_v, self.ring_s, self.last, self.US, self.lim, tick, self.period, self.delays,
+                status,
             )  # fmt: skip
             if status[0] == 7:
                 k, g = int(status[1]), int(status[2])
-                failure = (k, g, build.input_error(members[g].f.name, float(ts[k])))
+                return k, g, build.input_error(members[g].f.name, float(ts[k]))
         except (ArithmeticError, ValueError) as exc:  # a model evaluated outside its domain
             k, g = int(status[1]), int(status[2])
             shared = -int(status[0])  # > 0: the predictions of followers g .. g + shared - 1 raised
             if shared > 1:  # the first that fails alone (else the last)
                 g = next((g + j for j in range(shared - 1) if self._fails_alone(g + j, k)), g + shared - 1)
-            failure = (k, g, build.model_error(exc, members[g].f.name, float(ts[k])))
-        for p, member in enumerate(members):
-            member.ctl._head = int(self.params[p, 0])
-            member.ctl.last_output = float(self.last[p])
-        return failure if failure is not None else best
+            return k, g, build.model_error(exc, members[g].f.name, float(ts[k]))
+        return None
+
+    def _controls_in_halves(self, tick: int) -> bool:
+        """``_controls`` on the two halves of the group at once, the second in a helper
+        thread (it runs without the GIL): the followers are independent, so without a failure
+        the result is the one call's, bit for bit. True if neither half failed; else
+        everything the calls changed is put back (False), and :meth:`_controls_once` finds
+        the failure as the one call does."""
+        assert self.halves is not None
+        low, high = self.halves
+        saved = [a.copy() for a in self._changed]
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(1, thread_name_prefix="corpet-controls")
+        controls, period = self.controls, self.period
+        later = self._pool.submit(controls, *high[0], tick, period, *high[1])
+        ok = True
+        try:
+            controls(*low[0], tick, period, *low[1])
+        except (ArithmeticError, ValueError):
+            ok = False
+        try:
+            later.result()
+        except (ArithmeticError, ValueError):
+            ok = False
+        if ok and low[1][1][0] == 0 and high[1][1][0] == 0:
+            return True
+        for array, copy in zip(self._changed, saved, strict=True):
+            array[...] = copy
+        return False
+
+    def release(self) -> None:
+        """End the helper thread of :meth:`_controls_in_halves` (at the end of each
+        ``Simulation.run``, so that a later fork finds one thread)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
 
     def _fails_alone(self, g: int, k: int) -> bool:
         """Whether follower g's prediction at instant k fails by itself (which of a shared loop did)."""

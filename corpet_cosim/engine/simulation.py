@@ -526,6 +526,9 @@ class Simulation:
             # original as __cause__: raise the original, which knows agent, FMU and time
             cause = exc.__cause__
             raise (cause if isinstance(cause, CorpetError) else exc) from None
+        finally:
+            if self._compiled is not None:
+                self._compiled.release()
         if target >= self.stop:
             self.complete = True
 

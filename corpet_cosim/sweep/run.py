@@ -99,8 +99,10 @@ def run_point(
 ) -> dict[str, Any]:
     """Run one point (in a dask worker); never raises for a failing simulation. ``print_``
     (the point's fingerprint) is written into the run folder once the run has ended."""
+    from corpet_cosim.engine import compiled_control
     from corpet_cosim.isolation import run_scenario_supervised
 
+    compiled_control.SPLIT = False  # the sweep's workers use the cores: no second thread per point
     _preload(scenario, overrides)
     t0 = time.perf_counter()
     try:  # in a supervised child process: a plant FMU that crashes or hangs fails this point only
