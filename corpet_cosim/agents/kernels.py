@@ -322,6 +322,38 @@ def observer_decide(
 
 
 @njit(cache=True)
+def observer_decide_all(
+    SH: np.ndarray,
+    VH: np.ndarray,
+    S: np.ndarray,
+    v0: np.ndarray,
+    rows: np.ndarray,
+    SR: np.ndarray,
+    VR: np.ndarray,
+    TB: np.ndarray,
+    tau: float,
+    deltas: np.ndarray,
+    gammas: np.ndarray,
+    roundoff: float,
+    active: np.ndarray,
+    fires: np.ndarray,
+    out: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """:func:`observer_decide` for the channels c of one sampling clock with ``active[c]``:
+    the sender's state is row ``rows[c]`` of ``SH``/``VH`` (a compiled group's observers), or
+    the leader's (S, v0) when the row is negative; the reference Ŝ(t̄), v̂(t̄), t̄ of channel c is
+    ``SR[c]``, ``VR[c]``, ``TB[c]`` (engine/sampling.py)."""
+    for c in range(rows.shape[0]):
+        if active[c] == 0:
+            continue
+        r = rows[c]
+        h = tau - TB[c]
+        S_now = S if r < 0 else SH[r]
+        v_now = v0 if r < 0 else VH[r]
+        fires[c] = observer_decide(S_now, v_now, SR[c], VR[c], h, tau, deltas[c], gammas[c], roundoff, out)
+
+
+@njit(cache=True)
 def estimate_errors(
     S_hat: np.ndarray, S: np.ndarray, v_hat: np.ndarray, v: np.ndarray
 ) -> tuple[float, float]:  # pragma: no cover - compiled

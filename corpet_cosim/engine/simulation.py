@@ -39,6 +39,7 @@ from corpet_cosim.engine import build, compiled_control
 from corpet_cosim.engine.build import Follower
 from corpet_cosim.engine.compiled_control import CompiledGroup
 from corpet_cosim.engine.recorder import Recorder
+from corpet_cosim.engine.sampling import ClockBatch
 from corpet_cosim.engine.timebase import Phase, Scheduler, TimeBase
 from corpet_cosim.errors import CorpetError
 from corpet_cosim.network import media
@@ -298,14 +299,15 @@ class Simulation:
         heap = [(phase, k, k) for k, (_, phase, _) in enumerate(clocks) if phase < stop]
         heapq.heapify(heap)
         seq = len(clocks)
+        # built when the process starts, after the control groups (engine/sampling.py)
+        batches = [ClockBatch(self, channels) for _, _, channels in clocks]
         while heap:
             tick = heap[0][0]
             yield at(tick, Phase.SAMPLE)
             while heap and heap[0][0] == tick:
                 k = heapq.heappop(heap)[2]
-                period, _, channels = clocks[k]
-                for ch in channels:
-                    ch.sample(tick)
+                period = clocks[k][0]
+                batches[k].sample(tick)
                 if tick + period < stop:
                     heapq.heappush(heap, (tick + period, seq, k))
                     seq += 1
