@@ -170,14 +170,18 @@ def preflight(loaded: LoadedScenario, *, fmus: bool = True) -> Preflight:
                 f"M = {bound['M']:.3g}); it is very conservative, so the observer may still converge"
             )
     check_model_forms(loaded)
+    bounds: dict[tuple[tuple[str, ...], float], float | None] = {}  # ℓ of followers alike, once
     for name, cfg in sc.followers.agents.items():
         n = len(cfg.plant.outputs)
-        model = ControllerModel(cfg.models, n, sc.controller.scheme)
         chain = closed_chain_warning(name, cfg.gains)
         if chain:
             out.warnings.append(chain)
         if n == 1:
-            ell = derivative_bound_on_domain(model, cfg.gain_check_range)
+            key = (tuple(cfg.models), cfg.gain_check_range)
+            if key not in bounds:
+                model = ControllerModel(cfg.models, n, sc.controller.scheme)
+                bounds[key] = derivative_bound_on_domain(model, cfg.gain_check_range)
+            ell = bounds[key]
             if ell is None:
                 out.warnings.append(
                     f"{name}: the model is defined nowhere on |x| ≤ {cfg.gain_check_range:g}, so the "

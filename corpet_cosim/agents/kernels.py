@@ -13,6 +13,7 @@ one file (a generated module's name carries a hash of this file and of its gener
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib.util
 import math
@@ -412,6 +413,17 @@ def _sympy_version() -> str:
         return "none"
 
 
+@functools.cache
+def _toolchain() -> bytes:
+    """What every model key hashes besides the model: the generating code and the versions
+    of numba, Python and SymPy — read once per process (reading them per follower cost
+    ≈ 1.3 ms, over a second for 1024 followers)."""
+    here = Path(__file__).parents[1]
+    parts = [(here / name).read_bytes() for name in _GENERATORS]
+    versions = (numba.__version__, sys.version, _sympy_version())
+    return b"".join(parts) + "|".join(versions).encode()
+
+
 def model_key(model: ControllerModel, scheme: str) -> str:
     """The cache name of a model's module: its checked expressions, form, scheme and the
     code that generates and compiles it (so a template change is a new name)."""
@@ -419,11 +431,7 @@ def model_key(model: ControllerModel, scheme: str) -> str:
     stamp.update(f"{model.n}|{model.form}|{scheme}|".encode())
     for fk in model.f:
         stamp.update(b"\0" + (fk.body.encode() if fk is not None else b"-"))
-    here = Path(__file__).parents[1]
-    for name in _GENERATORS:
-        stamp.update((here / name).read_bytes())
-    versions = (numba.__version__, sys.version, _sympy_version())
-    stamp.update("|".join(versions).encode())
+    stamp.update(_toolchain())
     return f"corpet_model_{stamp.hexdigest()[:20]}"
 
 
