@@ -22,6 +22,7 @@ results are those of the general path (``path = "fmpy"``: FMI 3.0, Model Exchang
 
 from __future__ import annotations
 
+import copy
 import ctypes
 import math
 from collections.abc import Mapping, Sequence
@@ -142,6 +143,29 @@ class DirectHandles:
     slot: int
     track_slot: Any
     track_time: Any
+
+
+#: per (FMPy class, unzip folder, model identifier), an FMPy object that is never instantiated:
+#: it keeps the shared library loaded and its table of wrapped functions, which FMPy builds
+#: per object with ``inspect`` (≈ 3 ms a plant, seconds for a thousand followers)
+_TEMPLATES: dict[tuple[type, str, str], Any] = {}
+
+
+def _fmpy_object(cls: type, guid: str, unzipdir: str, model_identifier: str, agent: str) -> Any:
+    """A new FMPy object for one instance: a copy of the template of its FMU (the same
+    library object and function table) with its own name; it takes one more reference to
+    the library (``dlopen``), which its ``freeInstance`` (``dlclose``) gives back."""
+    key = (cls, unzipdir, model_identifier)
+    template = _TEMPLATES.get(key)
+    if template is None:
+        template = cls(
+            guid=guid, unzipDirectory=unzipdir, modelIdentifier=model_identifier, instanceName=agent
+        )
+        _TEMPLATES[key] = template
+    ctypes.cdll.LoadLibrary(template.dll._name)
+    fmu = copy.copy(template)
+    fmu.instanceName = agent
+    return fmu
 
 
 class Plant:
@@ -324,12 +348,7 @@ class Plant:
             addLoggerProxy(ctypes.byref(self._callbacks))
         except (ImportError, OSError):  # the proxy only formats messages; run without it
             pass
-        self._fmu = cls(
-            guid=md.guid,
-            unzipDirectory=str(self.archive.unzipdir),
-            modelIdentifier=model_identifier,
-            instanceName=self.agent,
-        )
+        self._fmu = _fmpy_object(cls, md.guid, str(self.archive.unzipdir), model_identifier, self.agent)
         self._fmu.instantiate(callbacks=self._callbacks)
 
     def _initialize(self, values: dict[int, float]) -> None:
