@@ -114,3 +114,43 @@ def test_theorem1_sums_are_those_of_the_papers_matrix_norms():
     b = theorem1_bound(H)
     assert b["M2"] == pytest.approx(1.0 / (3.0 * N * sum_QA), rel=1e-12)
     assert b["M3"] == pytest.approx(math.sqrt(1.0 / (3.0 * (2 * N + 5) * sum_A)), rel=1e-12)
+
+
+def _graph_matrix(rng, N):
+    """H = L + diag(a_i0) of a random digraph with a spanning tree from the leader (node 0
+    hears the leader), some extra edges and weights: the matrix Theorem 1 takes."""
+    A = np.zeros((N, N))
+    for k in range(1, N):
+        A[k, rng.integers(k)] = rng.uniform(0.5, 2.0)
+    for _ in range(N):
+        i, j = rng.integers(N), rng.integers(N)
+        if i != j:
+            A[i, j] = rng.uniform(0.5, 2.0)
+    H = np.diag(A.sum(axis=1)) - A
+    H[0, 0] += 1.0
+    return H
+
+
+@pytest.mark.parametrize("N", [150, 301])
+def test_the_blocked_lyapunov_solve_is_scipys(N, monkeypatch):
+    """Above LYAPUNOV_BLOCK followers, Q A1 + A1ᵀ Q = 2I is solved by blocks (matrix products
+    instead of LAPACK's unblocked trsyl): the same Q as SciPy's solve to round-off, residual at
+    round-off, and Theorem 1's M within 1e-12 (relative) of the bound computed with SciPy's Q.
+    A graph Laplacian has complex eigenvalues, so the Schur form has 2×2 blocks to keep whole."""
+    from scipy.linalg import schur, solve_continuous_lyapunov
+
+    from corpet_cosim.agents import observer
+
+    H = _graph_matrix(np.random.default_rng(N), N)
+    r, _ = schur(H.T, output="real")
+    assert np.count_nonzero(np.abs(np.diag(r, -1)) > 0) > 0  # there are 2×2 blocks
+    q = 2.0 * np.eye(N)
+    Q = observer._lyapunov(H.T, q)
+    reference = solve_continuous_lyapunov(H.T, q)
+    assert np.linalg.norm(Q - reference) <= 1e-12 * np.linalg.norm(reference)
+    assert np.linalg.norm(H.T @ Q + Q @ H - q) <= 1e-12 * np.linalg.norm(q) * np.linalg.norm(H)
+    blocked = theorem1_bound(H)
+    monkeypatch.setattr(observer, "LYAPUNOV_BLOCK", 10_000)  # SciPy's solve itself
+    plain = theorem1_bound(H)
+    for key in ("M1", "M2", "M3", "M"):
+        assert blocked[key] == pytest.approx(plain[key], rel=1e-12)

@@ -160,6 +160,61 @@ class DistributedObserver:
         return self.self_broadcast.extrapolate(t)
 
 
+#: up to this order the Lyapunov equation is solved by SciPy as it is (LAPACK's unblocked
+#: ``trsyl``: O(N³) at about 1 GFlop/s, 7 s for N = 1024); above, by blocks (:func:`_lyapunov`)
+LYAPUNOV_BLOCK = 128
+
+
+def _lyapunov(a: Array, q: Array) -> Array:
+    """X with a X + X aᵀ = q (real), as ``scipy.linalg.solve_continuous_lyapunov`` solves it
+    (Bartels–Stewart: real Schur form a = U R Uᵀ, then R Y + Y Rᵀ = Uᵀ q U), with the
+    triangular equation solved recursively by blocks (:func:`_triangular_sylvester`), whose
+    updates are matrix products: ≈ 1 s instead of 8 s for N = 1024. Up to
+    :data:`LYAPUNOV_BLOCK` (and when a block needs LAPACK's scaling against overflow) it is
+    SciPy's solve itself."""
+    from scipy.linalg import schur, solve_continuous_lyapunov
+
+    if a.shape[0] <= LYAPUNOV_BLOCK:
+        return np.asarray(solve_continuous_lyapunov(a, q))
+    r, u = schur(a, output="real")
+    f = u.T @ q @ u
+    y = _triangular_sylvester(r, r, f)
+    if y is None:
+        return np.asarray(solve_continuous_lyapunov(a, q))
+    return np.asarray(u @ y @ u.T)
+
+
+def _split(R: Array) -> int:
+    """An index near the middle of a quasi-triangular R that does not cut a 2×2 block."""
+    k = R.shape[0] // 2
+    return k + 1 if R[k, k - 1] != 0.0 else k
+
+
+def _triangular_sylvester(A: Array, B: Array, C: Array) -> Array | None:
+    """X with A X + X Bᵀ = C for upper quasi-triangular A, B (real Schur forms): halve the
+    larger of the two and solve the halves one after the other, the coupling moved into the
+    right-hand side; LAPACK's ``trsyl`` on blocks of order ≤ 64 (None if one needed scaling)."""
+    from scipy.linalg.lapack import dtrsyl
+
+    m, n = C.shape
+    if m <= 64 and n <= 64:
+        x, scale, info = dtrsyl(A, B, C, trana="N", tranb="T")
+        return x if info == 0 and scale == 1.0 else None
+    if m >= n:  # A = [[A11, A12], [0, A22]], X = [X1; X2]
+        k = _split(A)
+        x2 = _triangular_sylvester(A[k:, k:], B, C[k:])
+        if x2 is None:
+            return None
+        x1 = _triangular_sylvester(A[:k, :k], B, C[:k] - A[:k, k:] @ x2)
+        return None if x1 is None else np.vstack((x1, x2))
+    k = _split(B)  # B = [[B11, B12], [0, B22]], X = [X1, X2]
+    x2 = _triangular_sylvester(A, B[k:, k:], C[:, k:])
+    if x2 is None:
+        return None
+    x1 = _triangular_sylvester(A, B[:k, :k], C[:, :k] - x2 @ B[:k, k:].T)
+    return None if x1 is None else np.hstack((x1, x2))
+
+
 def theorem1_bound(H: Array) -> dict[str, float]:
     """Theorem 1's M = min(M1, M2, M3) (paper Appendix A) for the graph matrix H.
 
@@ -168,12 +223,10 @@ def theorem1_bound(H: Array) -> dict[str, float]:
     A_i1 is the i-th block row of A1. The condition κT ≤ M is sufficient and very
     conservative.
     """
-    from scipy.linalg import solve_continuous_lyapunov
-
     N = H.shape[0]
     A1 = H
-    # Q A1 + A1ᵀ Q = 2I  ⇔  A1ᵀ Q + Q A1 = 2I; scipy solves A X + X Aᴴ = Q
-    Q = solve_continuous_lyapunov(A1.T, 2.0 * np.eye(N))
+    # Q A1 + A1ᵀ Q = 2I  ⇔  A1ᵀ Q + Q A1 = 2I: a X + X aᵀ = q with a = A1ᵀ
+    Q = _lyapunov(A1.T, 2.0 * np.eye(N))
     norm_A1 = float(np.linalg.norm(A1, 2))
     # Q e_i A_i1 is the outer product of Q's i-th column and A1's i-th row: its 2-norm is
     # ‖Q e_i‖ ‖A_i1‖ (one product of vector norms instead of an SVD per row: O(N²), not O(N⁴))
