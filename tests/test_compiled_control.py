@@ -158,9 +158,6 @@ def test_preloading_gives_the_kernels_of_a_real_run(paper):
     sim.run()
     compiled = sim.followers["f1"].controller.model.compiled
     sim.close()
-    assert len(compiled.batch.signatures) == 1
-    warm_types = tuple(numba.typeof(a) for a in compiled_control._warmup_args(1, 2))
-    assert compiled.batch.signatures[0] == warm_types
     # the group's control law (two passes), which preload loads too
     assert len(compiled.controls.signatures) == 1
     warm_types = tuple(numba.typeof(a) for a in compiled_control.controls_warmup_args(1, 2))
@@ -169,6 +166,14 @@ def test_preloading_gives_the_kernels_of_a_real_run(paper):
     assert len(compiled.states.signatures) == 1
     warm_types = tuple(numba.typeof(a) for a in compiled_control.states_warmup_args(1, 2))
     assert compiled.states.signatures[0] == warm_types
+    # a follower on its own (a disturbance: one call per follower, as a group of one) too
+    loaded = load_scenario(SCENARIOS / "paper_complex_nonlinear.yaml", {"followers.agents.f2.disturbance": "0.1"})
+    sim = Simulation(loaded, stop=0.05)
+    sim.run()
+    assert sim._compiled is not None and not sim._compiled.one_call
+    other = sim.followers["f1"].controller.model.compiled
+    sim.close()
+    assert len(other.states.signatures) == 1 and other.states.signatures[0] == warm_types
 
 
 @pytest.mark.pure

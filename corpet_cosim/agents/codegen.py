@@ -11,13 +11,14 @@ One generated module per model (and predictor scheme) holds, each compiled with 
   SymPy's derivatives of f_1 .. f_{n−1} for a strict-feedback model (``agents/symbolic.py``);
 - ``_control``: a whole control update U = K (P(1) − X*(v_p)) + R(v_p, Ŝ);
 - for a scalar model, ``_filter_step``: one RK4 step of the PETM-B filter (eq. (23));
-- ``_batch``: a follower's run of consecutive control instants with nothing else in
-  between (docs/engine.md, "Compiled control"): its observer steps, the plant FMU's
-  ``fmi2SetReal``/``fmi2DoStep``/``fmi2GetReal`` called through their C addresses, the
-  control law, the actuator delay line and the metrics — the same operations in the same
-  order as the engine's Python path (``engine/simulation.py``, ``_control_step``); with
-  ``ipar[8] = 1`` its state pass, and ``_controls`` (with ``_predict_group``): the control
-  law of a group at the instants of a state pass (docs/engine.md, "Compiled control").
+- ``_states``: for each follower of a group in turn (one follower: a group of one), its run
+  of consecutive control instants with nothing else in between (docs/engine.md, "Compiled
+  control"): its observer steps, the plant FMU's ``fmi2SetReal``/``fmi2DoStep``/
+  ``fmi2GetReal`` called through their C addresses, the control law, the actuator delay
+  line and the metrics — the same operations in the same order as the engine's Python path
+  (``engine/simulation.py``, ``_control_step``); with ``ipar[8] = 1`` the state pass, and
+  ``_controls`` (with ``_predict_group``): the control law of a group at the instants of a
+  state pass (docs/engine.md, "Compiled control").
 
 ``kernels.compile_model`` caches the module on disk; SymPy is imported only here, and
 only for a strict-feedback model whose module is not cached yet.
@@ -227,10 +228,15 @@ def _filter_step(x_hat, h, v, S, F, u_delayed, innovation):
 
 # ------------------------------------------------------------------ compiled control instants
 
-# status codes of _batch (engine/compiled_control.py turns them into the Python path's errors)
-BATCH = """
-def _batch(ts, y0s, V, dist, XS, SS, VS, UA, values, half0, full0, half1, full1, signs, S_hat, dS, v_hat, ofl,
-           x, hist, params, F, K, ring_t, ring_v, ring_s, S, met, snap, addr, pst, ipar, fpar, status):
+# status codes in STATUS[g, 0] (engine/compiled_control.py turns them into the Python path's errors)
+STATES = """
+def _states(ts, y0s, V, DIST, XSS, SSS, VSS, UAS, VALUES, OFF, HALF0, FULL0, HALF1, FULL1, SIGNS, SH, DSH, VH,
+            OFL, X, HIST, PARAMS, F, KK, RT, RV, RS, S, MET, SNAP, ADDR, PST, IPAR, FPAR, STATUS, RAN, gstat):
+    # followers gstat[0] .. G - 1 in order, each for gstat[1] instants, or, once one has failed
+    # at instant k, the followers after it for k (none when k = 0); gstat[2] = the last that
+    # failed (-1: none). gstat[0] names the follower running when a model raises.
+    # Follower g's arrays are row g of the group's (its observer's tracks rows OFF[g] ..
+    # OFF[g + 1] - 1); per follower:
     # addr = (component, input refs, input values, output refs, output values, fmi2SetReal,
     # fmi2DoStep, fmi2GetReal, the call tracker's slot and time fields) as addresses (the
     # value buffers are read and written through them); ofl = (observer time, max_step, kappa2);
@@ -241,167 +247,181 @@ def _batch(ts, y0s, V, dist, XS, SS, VS, UA, values, half0, full0, half1, full1,
     # state pass (no control law: x, S_hat, v_hat of instant k into XS[k], SS[k], VS[k] and the
     # applied input after it into UA[k]; it needs D > (instants - 1) periods, so that its releases
     # were all pushed before).
-    tick0 = ipar[0]
-    period = ipar[1]
-    delay = ipar[2]
-    n_in = ipar[3]
-    n_out = ipar[4]
-    slot = ipar[5]
-    limit = fpar[0]
-    dt = fpar[1]
-    tail = fpar[2]
-    cap = hist.shape[0]
-    rcap = ring_t.shape[0]
-    n = x.shape[0]
-    work = np.empty((10, v_hat.shape[0]))  # the observer step's scratch; S_hat, v_hat change in place
-    for k in range(ipar[6]):
-        status[1] = k
-        t = ts[k]
-        tick = tick0 + k * period
-        span = t - ofl[0]
-        if span > 0.0:
-            steps = max(1, int(math.ceil(span / ofl[1] - 1e-9)))
-            hk = span / steps
-            kap = ofl[2]
-            if k == 0:
-                observer_steps_into(values, half0, full0, signs, S_hat, dS, v_hat, kap, hk, steps, work)
-            else:
-                observer_steps_into(values, half1, full1, signs, S_hat, dS, v_hat, kap, hk, steps, work)
-            ofl[0] = t
-        h = t - pst[0]
-        if h < -1e-12:
-            status[0] = 1
-            return S_hat, v_hat
-        if slot >= 0:
-            store_i32(addr[8], slot)
-            store_f64(addr[9], 0, pst[0])
-        if pst[1] != 0.0:
-            st = fmi2_reals(addr[5], addr[0], addr[1], n_in, addr[2])
-            if st > 1:
-                status[0] = 2
-                status[2] = st
-                return S_hat, v_hat
-            pst[1] = 0.0
-        if h > 0.0:
-            st = fmi2_do_step(addr[6], addr[0], pst[0], h, np.int32(1))
-            if st > 1:
-                status[0] = 3
-                status[2] = st
-                return S_hat, v_hat
-            pst[0] = t
-            st = fmi2_reals(addr[7], addr[0], addr[3], n_out, addr[4])
-            if st > 1:
-                status[0] = 4
-                status[2] = st
-                return S_hat, v_hat
-            for j in range(n_out):
-                if not math.isfinite(load_f64(addr[4], j)):
-                    status[0] = 5
-                    status[2] = j
-                    return S_hat, v_hat
-        if slot >= 0:
-            store_i32(addr[8], -1)
-        for j in range(n):
-            x[j] = load_f64(addr[4], j)
-        y = x[0]
-        if abs(y) > limit:
-            status[0] = 6
-            return S_hat, v_hat
-        if ipar[8] == 0:
-            U, _ = _control(x, hist, params, S_hat, v_hat, F, K)
-            head = int(params[0])
-            hist[head] = U
-            params[0] = (head + 1) % cap
-            fpar[4] = U
-            if not math.isfinite(U):
-                status[0] = 7
-                return S_hat, v_hat
-            # the actuator delay line: U released delay ticks later (network/delayline.py)
-            end = ring_s[0] + ring_s[1]
-            if end >= rcap:
-                end -= rcap
-            ring_t[end] = tick + delay
-            ring_v[end] = U
-            ring_s[1] += 1
-        else:  # the state pass: U_i(t_k) comes later from _controls, for the whole group
-            for j in range(n):
-                XS[k, j] = x[j]
-            SS[k] = S_hat
-            VS[k] = v_hat
-        if tick >= delay:
-            while ring_s[1] > 0 and ring_t[ring_s[0]] <= tick:
-                fpar[3] = ring_v[ring_s[0]]
-                ring_s[0] += 1
-                if ring_s[0] == rcap:
-                    ring_s[0] = 0
-                ring_s[1] -= 1
-            store_f64(addr[2], 0, fpar[3])
-            pst[1] = 1.0
-        if ipar[8] != 0:
-            UA[k] = fpar[3]
-        if ipar[7] != 0:
-            store_f64(addr[2], 1, dist[k])
-            pst[1] = 1.0
-        # the metrics (engine/metrics.py, Metrics.add and add_observer)
-        e = y - y0s[k]
-        a = abs(e)
-        met[0] = max(met[0], a)
-        if t >= tail:
-            met[9] += 1.0
-            if math.isnan(met[1]) or a > met[1]:
-                met[1] = a
-        met[2] += a * dt
-        met[3] += a * a * dt
-        if a > fpar[5]:
-            met[5] = math.nan
-        elif math.isnan(met[5]):
-            met[5] = t
-        met[4] = e
-        met[8] += 1.0
-        if t >= tail:
-            ev, eS = estimate_errors(S_hat, S, v_hat, V[k])
-            if math.isnan(met[6]) or ev > met[6]:
-                met[6] = ev
-            if math.isnan(met[7]) or eS > met[7]:
-                met[7] = eS
-        for j in range(met.shape[0]):
-            snap[k, j] = met[j]
-    return S_hat, v_hat
-"""
-
-
-# the state passes of a group's followers in one call (engine/compiled_control.py,
-# CompiledGroup): follower g's arrays are row g of the group's (its observer's tracks rows
-# OFF[g] .. OFF[g+1] - 1), and _batch runs on them as CompiledFollower.run would call it
-STATES = """
-def _states(ts, y0s, V, DIST, XS, SS, VS, UA, VALUES, OFF, HALF0, FULL0, HALF1, FULL1, SIGNS, SH, DSH, VH,
-            OFL, X, HIST, PARAMS, F, KK, RT, RV, RS, S, MET, SNAP, ADDR, PST, IPAR, FPAR, STATUS, RAN, gstat):
-    # followers gstat[0] .. G - 1 in order, each for gstat[1] instants, or, once one has failed
-    # at instant k, the followers after it for k (none when k = 0); gstat[2] = the last that
-    # failed (-1: none). gstat[0] names the follower running when a model raises.
     G = X.shape[0]
     for g in range(gstat[0], G):
         gstat[0] = g
-        limit = gstat[1]
-        if limit == 0:
+        instants = gstat[1]
+        if instants == 0:
             RAN[g] = 0
             continue
-        IPAR[g, 6] = limit
-        a = OFF[g]
-        b = OFF[g + 1]
-        STATUS[g, 0] = 0
-        STATUS[g, 1] = 0
-        STATUS[g, 2] = 0
-        _batch(ts, y0s, V, DIST[g], XS[g], SS[g], VS[g], UA[g], VALUES[a:b], HALF0[a:b], FULL0[a:b],
-               HALF1[a:b], FULL1[a:b], SIGNS[a:b], SH[g], DSH[g], VH[g], OFL[g], X[g], HIST[g], PARAMS[g],
-               F, KK[g], RT[g], RV[g], RS[g], S, MET[g], SNAP[g], ADDR[g], PST[g], IPAR[g], FPAR[g],
-               STATUS[g])
-        if STATUS[g, 0] != 0:
-            RAN[g] = STATUS[g, 1]
-            gstat[1] = STATUS[g, 1]
+        IPAR[g, 6] = instants
+        lo = OFF[g]
+        hi = OFF[g + 1]
+        dist = DIST[g]
+        XS = XSS[g]
+        SS = SSS[g]
+        VS = VSS[g]
+        UA = UAS[g]
+        values = VALUES[lo:hi]
+        half0 = HALF0[lo:hi]
+        full0 = FULL0[lo:hi]
+        half1 = HALF1[lo:hi]
+        full1 = FULL1[lo:hi]
+        signs = SIGNS[lo:hi]
+        S_hat = SH[g]
+        dS = DSH[g]
+        v_hat = VH[g]
+        ofl = OFL[g]
+        x = X[g]
+        hist = HIST[g]
+        params = PARAMS[g]
+        K = KK[g]
+        ring_t = RT[g]
+        ring_v = RV[g]
+        ring_s = RS[g]
+        met = MET[g]
+        snap = SNAP[g]
+        addr = ADDR[g]
+        pst = PST[g]
+        ipar = IPAR[g]
+        fpar = FPAR[g]
+        status = STATUS[g]
+        status[0] = 0
+        status[1] = 0
+        status[2] = 0
+        tick0 = ipar[0]
+        period = ipar[1]
+        delay = ipar[2]
+        n_in = ipar[3]
+        n_out = ipar[4]
+        slot = ipar[5]
+        limit = fpar[0]
+        dt = fpar[1]
+        tail = fpar[2]
+        cap = hist.shape[0]
+        rcap = ring_t.shape[0]
+        n = x.shape[0]
+        work = np.empty((10, v_hat.shape[0]))  # the observer step's scratch; S_hat, v_hat change in place
+        for k in range(ipar[6]):
+            status[1] = k
+            t = ts[k]
+            tick = tick0 + k * period
+            span = t - ofl[0]
+            if span > 0.0:
+                steps = max(1, int(math.ceil(span / ofl[1] - 1e-9)))
+                hk = span / steps
+                kap = ofl[2]
+                if k == 0:
+                    observer_steps_into(values, half0, full0, signs, S_hat, dS, v_hat, kap, hk, steps, work)
+                else:
+                    observer_steps_into(values, half1, full1, signs, S_hat, dS, v_hat, kap, hk, steps, work)
+                ofl[0] = t
+            h = t - pst[0]
+            if h < -1e-12:
+                status[0] = 1
+                break
+            if slot >= 0:
+                store_i32(addr[8], slot)
+                store_f64(addr[9], 0, pst[0])
+            if pst[1] != 0.0:
+                st = fmi2_reals(addr[5], addr[0], addr[1], n_in, addr[2])
+                if st > 1:
+                    status[0] = 2
+                    status[2] = st
+                    break
+                pst[1] = 0.0
+            if h > 0.0:
+                st = fmi2_do_step(addr[6], addr[0], pst[0], h, np.int32(1))
+                if st > 1:
+                    status[0] = 3
+                    status[2] = st
+                    break
+                pst[0] = t
+                st = fmi2_reals(addr[7], addr[0], addr[3], n_out, addr[4])
+                if st > 1:
+                    status[0] = 4
+                    status[2] = st
+                    break
+                for j in range(n_out):
+                    if not math.isfinite(load_f64(addr[4], j)):
+                        status[0] = 5
+                        status[2] = j
+                        break
+                if status[0] != 0:
+                    break
+            if slot >= 0:
+                store_i32(addr[8], -1)
+            for j in range(n):
+                x[j] = load_f64(addr[4], j)
+            y = x[0]
+            if abs(y) > limit:
+                status[0] = 6
+                break
+            if ipar[8] == 0:
+                U, _ = _control(x, hist, params, S_hat, v_hat, F, K)
+                head = int(params[0])
+                hist[head] = U
+                params[0] = (head + 1) % cap
+                fpar[4] = U
+                if not math.isfinite(U):
+                    status[0] = 7
+                    break
+                # the actuator delay line: U released delay ticks later (network/delayline.py)
+                end = ring_s[0] + ring_s[1]
+                if end >= rcap:
+                    end -= rcap
+                ring_t[end] = tick + delay
+                ring_v[end] = U
+                ring_s[1] += 1
+            else:  # the state pass: U_i(t_k) comes later from _controls, for the whole group
+                for j in range(n):
+                    XS[k, j] = x[j]
+                SS[k] = S_hat
+                VS[k] = v_hat
+            if tick >= delay:
+                while ring_s[1] > 0 and ring_t[ring_s[0]] <= tick:
+                    fpar[3] = ring_v[ring_s[0]]
+                    ring_s[0] += 1
+                    if ring_s[0] == rcap:
+                        ring_s[0] = 0
+                    ring_s[1] -= 1
+                store_f64(addr[2], 0, fpar[3])
+                pst[1] = 1.0
+            if ipar[8] != 0:
+                UA[k] = fpar[3]
+            if ipar[7] != 0:
+                store_f64(addr[2], 1, dist[k])
+                pst[1] = 1.0
+            # the metrics (engine/metrics.py, Metrics.add and add_observer)
+            e = y - y0s[k]
+            a = abs(e)
+            met[0] = max(met[0], a)
+            if t >= tail:
+                met[9] += 1.0
+                if math.isnan(met[1]) or a > met[1]:
+                    met[1] = a
+            met[2] += a * dt
+            met[3] += a * a * dt
+            if a > fpar[5]:
+                met[5] = math.nan
+            elif math.isnan(met[5]):
+                met[5] = t
+            met[4] = e
+            met[8] += 1.0
+            if t >= tail:
+                ev, eS = estimate_errors(S_hat, S, v_hat, V[k])
+                if math.isnan(met[6]) or ev > met[6]:
+                    met[6] = ev
+                if math.isnan(met[7]) or eS > met[7]:
+                    met[7] = eS
+            for j in range(met.shape[0]):
+                snap[k, j] = met[j]
+        if status[0] != 0:
+            RAN[g] = status[1]
+            gstat[1] = status[1]
             gstat[2] = g
         else:
-            RAN[g] = limit
+            RAN[g] = instants
     gstat[0] = G
 """
 
@@ -634,7 +654,7 @@ def generate(model: ControllerModel, scheme: str) -> str:
     parts += [reference_part(model), CONTROL]
     if model.n == 1:
         parts.append(FILTER_STEP)
-    parts += [BATCH, STATES]
+    parts.append(STATES)
     group = PREDICT_GROUP_SCALAR.replace("{scheme}", scheme) if model.n == 1 else PREDICT_GROUP_VECTOR
     parts += [group, CONTROLS]
     return module_source(parts, model.summary(scheme))

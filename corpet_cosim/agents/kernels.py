@@ -388,11 +388,10 @@ class CompiledModel:
     reference: Callable[..., Any]
     filter_step: Callable[..., Any] | None
     source: str
-    #: ``_batch``: a follower's run of control instants (``engine/compiled_control.py``)
-    batch: Callable[..., Any] | None = None
     #: ``_controls``: the control law of a group at the instants of a state pass
     controls: Callable[..., Any] | None = None
-    #: ``_states``: the state passes of a group's followers in one call
+    #: ``_states``: runs of control instants of a group's followers, one after another
+    #: (``engine/compiled_control.py``; one follower is a group of one)
     states: Callable[..., Any] | None = None
 
 
@@ -480,7 +479,6 @@ def compile_model(model: ControllerModel, scheme: str) -> CompiledModel:
             reference=namespace["_reference"],
             filter_step=namespace.get("_filter_step"),
             source=source,
-            batch=namespace.get("_batch"),
             controls=namespace.get("_controls"),
             states=namespace.get("_states"),
         )

@@ -1,7 +1,7 @@
 """Cold start: the shared kernels compiled in a second process.
 
 With an empty JIT cache a run compiles, one after another, the leader's exponential
-(``expm_apply``), the model's ``_batch`` with everything it calls, and the channels'
+(``expm_apply``), the model's ``_states`` with everything it calls, and the channels'
 comparison. The observer step, the observer's errors and the channels' comparison do
 not depend on the model, so while this process compiles the first, a helper process
 (``python -m corpet_cosim.agents.warm``) compiles those into numba's disk cache, where
@@ -71,16 +71,27 @@ def warm_kernels() -> None:
     import numpy as np
 
     from corpet_cosim.agents import kernels
-    from corpet_cosim.agents.kernels import estimate_errors, observer_compare, observer_decide
+    from corpet_cosim.agents.kernels import (
+        estimate_errors,
+        observer_compare,
+        observer_decide,
+        observer_decide_all,
+    )
 
     S = np.zeros((2, 2))
     v = np.zeros(2)
     props = np.zeros((2, 2, 2))
     work = np.zeros((10, 2))
+    # in the order a run needs them: the observer step and errors inside the model's state
+    # pass, then the channels' decisions (at the second sampling instant: the first transmits
+    # without deciding)
     kernels.observer_steps_into(np.zeros((2, 2)), props, props, np.ones(2), S, S, v, 1.0, 1e-3, 1, work)
     estimate_errors(S, S, v, v)
-    observer_compare(S, v, S, v, 0.0, np.zeros(4))
+    rows = np.zeros(1, dtype=np.int64)
+    fires = np.zeros(1, dtype=np.bool_)
+    observer_decide_all(props, S, S, v, rows, props, S, v, 0.0, S, S, 1e-15, rows, fires, np.zeros(4))
     observer_decide(S, v, S, v, 0.0, 0.0, v, v, 1e-15, np.zeros(4))
+    observer_compare(S, v, S, v, 0.0, np.zeros(4))
     kernels.leader_states(S, v, np.zeros(1), np.zeros((1, 2)))
 
 

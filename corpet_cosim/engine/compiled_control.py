@@ -5,7 +5,7 @@ release, a recorded row) nothing but the controllers acts, and each follower's c
 instants touch only its own observer, plant, controller and delay line. So the control
 process, woken at a control instant, looks at SimPy's queue for the next other event and
 runs every control instant up to it at once: per follower one call of the model's
-compiled ``_batch`` (``agents/codegen.py``), which does what the Python path
+compiled ``_states`` (``agents/codegen.py``), which does what the Python path
 (``Simulation._control_step``) does at each instant — observer to t (eq. (7)), the plant
 FMU through ``fmi2SetReal``/``fmi2DoStep``/``fmi2GetReal`` called by address, the
 divergence check, U_i(t) (eq. (21)), the delay line and the metrics — with the same
@@ -92,8 +92,8 @@ class _InstantError(Exception):
 
 
 class CompiledFollower:
-    """One follower's arguments of ``_batch``, allocated once and synchronised with the
-    Python objects around every call."""
+    """One follower's arguments of ``_states`` (as a group of one: each array a row of
+    one), allocated once and synchronised with the Python objects around every call."""
 
     def __init__(self, f: Follower, sim: Simulation, limit: float, capacity: int) -> None:
         self.f = f
@@ -103,9 +103,10 @@ class CompiledFollower:
         handles = f.plant.direct_handles()  # type: ignore[attr-defined]
         assert handles is not None
         self.handles = handles
-        batch = ctl.model.compiled.batch
-        assert batch is not None  # every generated module has one
-        self.batch = batch
+        states = ctl.model.compiled.states
+        assert states is not None  # every generated module has one
+        self.states = states
+        self._rows: tuple[Any, ...] | None = None  # the arrays as rows of one (first call)
         self.S = sim.S
         self.ofl = np.array([0.0, f.observer.max_step, f.observer.kappa2])
         # the delay line as a ring of (release tick, value): at most D / period + 1 queued
@@ -114,7 +115,7 @@ class CompiledFollower:
         self.ring_t = np.zeros(size, dtype=np.int64)
         self.ring_v = np.zeros(size)
         self.ring_s = np.zeros(2, dtype=np.int64)
-        metrics = ArrayMetrics.of(f.metrics)  # the accumulators in place for _batch
+        metrics = ArrayMetrics.of(f.metrics)  # the accumulators in place for _states
         f.metrics = metrics
         self.met = metrics.values
         self.snap = np.zeros((capacity, len(FIELDS)))
@@ -125,6 +126,7 @@ class CompiledFollower:
         )
         self.fpar = np.array([limit, sim.sc.time.control_period, f.metrics.tail_start, 0.0, 0.0, SETTLE_BAND])
         self.status = np.zeros(3, dtype=np.int64)
+        self.gstat = np.zeros(3, dtype=np.int64)  # _states' (follower, instants, failed)
         if f.disturbance is not None:
             self.ipar[7] = 1
         self.dist = np.zeros(capacity)
@@ -196,9 +198,7 @@ class CompiledFollower:
         status[:] = 0
         error: BaseException | None = None
         try:
-            S_hat, v_hat = self._batch(ts, y0s, V, (half0, full0, half1, full1))
-            obs.S_hat = S_hat
-            obs.v_hat = v_hat
+            self._call(ts, y0s, V, count, (half0, full0, half1, full1))
         except (ArithmeticError, ValueError) as exc:  # a model evaluated outside its domain
             error = build.model_error(exc, f.name, float(ts[int(status[1])]))
             status[0] = -1
@@ -216,18 +216,29 @@ class CompiledFollower:
         k = int(status[1])
         raise _InstantError(k, error if error is not None else self._error(code, k, float(ts[k])))
 
-    def _batch(self, ts: Array, y0s: Array, V: Array, props: tuple[Array, Array, Array, Array]) -> Any:
-        """One call of ``_batch`` on this follower's arrays (``ipar`` says what it does)."""
-        f = self.f
-        obs = f.observer
-        ctl = self.ctl
-        h = self.handles
-        return self.batch(
-            ts, y0s, V, self.dist, self.XS, self.SS, self.VS, self.UA, obs._values, *props, obs._signs,
-            obs.S_hat, obs._dS, obs.v_hat, self.ofl, f.x, ctl._hist, ctl._params, ctl.F, ctl.K,
-            self.ring_t, self.ring_v, self.ring_s, self.S, self.met, self.snap, h.addresses, self.pst,
-            self.ipar, self.fpar, self.status,
-        )  # fmt: skip
+    def _call(self, ts: Array, y0s: Array, V: Array, count: int, props: tuple[Array, ...]) -> None:
+        """One call of ``_states`` on this follower's arrays as a group of one (``ipar`` says
+        what it does; the observer's arrays change in place)."""
+        if self._rows is None:  # the arrays are final once the group is built
+            f = self.f
+            obs = f.observer
+            ctl = self.ctl
+            tracks = np.array([0, obs._values.shape[0]], dtype=np.int64)
+            head = (self.dist, self.XS, self.SS, self.VS, self.UA)
+            mine = (obs.S_hat, obs._dS, obs.v_hat, self.ofl, f.x, ctl._hist, ctl._params)
+            lines = (self.ring_t, self.ring_v, self.ring_s)
+            tail = (self.met, self.snap, self.handles.addresses, self.pst, self.ipar, self.fpar, self.status)
+            self._rows = (
+                (*(a[None] for a in head), obs._values, tracks),
+                (
+                    obs._signs, *(a[None] for a in mine), ctl.F, ctl.K[None], *(a[None] for a in lines),
+                    self.S, *(a[None] for a in tail), np.zeros(1, dtype=np.int64),
+                ),
+            )  # fmt: skip
+        head, rest = self._rows
+        gstat = self.gstat
+        gstat[:] = (0, count, -1)
+        self.states(ts, y0s, V, *head, *props, *rest, gstat)
 
     def _disturbances(self, ts: Array, count: int) -> tuple[int, _InstantError | None]:
         """Fill ``dist`` for the instants; at a failing evaluation, the instants before it
@@ -244,7 +255,7 @@ class CompiledFollower:
         return count, None
 
     def _error(self, code: int, k: int, t: float) -> CorpetError:
-        """The Python path's error for a status of ``_batch``."""
+        """The Python path's error for a status of ``_states``."""
         f = self.f
         plant: Any = f.plant
         detail = int(self.status[2])
@@ -266,7 +277,7 @@ class CompiledFollower:
 
 
 class CompiledGroup:
-    """The followers of one control process, each run by its model's ``_batch``."""
+    """The followers of one control process, run by their model's ``_states`` and ``_controls``."""
 
     def __init__(self, sim: Simulation, followers: list[Follower], limits: list[float]) -> None:
         self.sim = sim
@@ -302,7 +313,7 @@ class CompiledGroup:
         first = members[0]
         controls = first.ctl.model.compiled.controls
         if controls is None or any(
-            m.batch is not first.batch or m.ctl._cap != first.ctl._cap or m.f.delay_ticks <= 0
+            m.states is not first.states or m.ctl._cap != first.ctl._cap or m.f.delay_ticks <= 0
             for m in members
         ):
             return False
@@ -371,7 +382,7 @@ class CompiledGroup:
         self._changed = [self.hist, self.params, self.ring_t, self.ring_v, self.ring_s, self.last, self.US]
 
     def _stack_states(self) -> None:
-        """The followers' arrays of ``_batch`` as rows of the group's, for ``_states``: each
+        """The followers' arrays as rows of the group's, for one ``_states`` call: each
         follower's (and its observer's and metrics') arrays become views of its row, so the
         Python objects and the compiled call share them; the scalars the Python path keeps
         as attributes (observer and plant time, applied input, inputs dirty) are copied
@@ -703,21 +714,6 @@ class CompiledGroup:
         return False
 
 
-def _warmup_args(n: int, nv: int) -> tuple[Any, ...]:
-    """Arguments of ``_batch`` with the types of a real call and no instant to run."""
-    f8 = np.zeros
-    i8 = np.zeros(2, dtype=np.int64)
-    props = np.zeros((1, nv, nv))
-    ipar = np.zeros(9, dtype=np.int64)  # instants = 0: returns at once
-    return (
-        f8(1), f8(1), f8((1, nv)), f8(1), f8((1, n)), f8((1, nv, nv)), f8((1, nv)), f8(1),
-        f8((1, nv)), props, props, props, props, f8(1),
-        f8((nv, nv)), f8((nv, nv)), f8(nv), f8(3), f8(n), f8(2), f8(5), f8(nv), f8(n),
-        i8.copy(), f8(2), i8.copy(), f8((nv, nv)), f8(len(FIELDS)), f8((1, len(FIELDS))),
-        np.zeros(10, dtype=np.uint64), f8(2), ipar, f8(6), np.zeros(3, dtype=np.int64),
-    )  # fmt: skip
-
-
 def controls_warmup_args(n: int, nv: int) -> tuple[Any, ...]:
     """Arguments of ``_controls`` with the types of a real call and no instant to run."""
     f8 = np.zeros
@@ -748,7 +744,7 @@ def states_warmup_args(n: int, nv: int) -> tuple[Any, ...]:
 
 def preload(loaded: Any) -> None:
     """Load (or compile) in this process the kernels a run of ``loaded`` calls, without
-    running anything: the model modules' ``_batch`` and ``_controls`` and the shared kernels. A sweep worker
+    running anything: the model modules' ``_states`` and ``_controls`` and the shared kernels. A sweep worker
     does this once per model, so that the supervised child of each point inherits them
     instead of loading them again (docs/engine.md). No FMU is touched."""
     from corpet_cosim.agents import warm
@@ -763,9 +759,6 @@ def preload(loaded: Any) -> None:
     for cfg in sc.followers.agents.values():
         n = len(cfg.plant.outputs)
         model = ControllerModel(cfg.models, n, sc.controller.scheme)
-        batch = model.compiled.batch
-        if batch is not None:
-            batch(*_warmup_args(n, nv))
         controls = model.compiled.controls
         if controls is not None:
             controls(*controls_warmup_args(n, nv))

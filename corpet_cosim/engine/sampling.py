@@ -93,21 +93,24 @@ class ClockBatch:
             obs.advance_to(t)
         v0 = sim.leader_state(tick) if self.leader else self.no_leader
         active, refs, SR, VR, TB = self.active, self.refs, self.SR, self.VR, self.TB
+        deciding = False
         for c, ch in enumerate(self.decided):
             ref = ch.ref
             if ref is None or ch.trigger is not ch._compiled_rule:
                 active[c] = 0  # a first sample, or a rule set later: Channel.sample
                 continue
             active[c] = 1
+            deciding = True
             if ref is not refs[c]:
                 SR[c] = ref.S_hat
                 VR[c] = ref.v_hat
                 TB[c] = ref.t_bar
                 refs[c] = ref
-        observer_decide_all(
-            self.SH, self.VH, sim.S, v0, self.rows, SR, VR, TB, t, self.deltas, self.gammas, _ROUNDOFF,
-            active, self.fires, self.out,
-        )  # fmt: skip
+        if deciding:  # (not at the first instant: a cold start compiles the kernel later)
+            observer_decide_all(
+                self.SH, self.VH, sim.S, v0, self.rows, SR, VR, TB, t, self.deltas, self.gammas, _ROUNDOFF,
+                active, self.fires, self.out,
+            )  # fmt: skip
         fires = self.fires.tolist()
         on = active.tolist()
         for ch, c in zip(channels, self.slot, strict=True):
