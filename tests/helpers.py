@@ -64,6 +64,25 @@ def export_python_fmu(tool: str, source: str, folder: Path, model: str) -> Path:
     return folder / f"{model}.fmu"
 
 
+def run_to_end(sim: Simulation, midway: Callable[[Simulation], None] | None = None) -> tuple[Any, Any]:
+    """Run ``sim`` to its stop (with ``midway``: to half its stop, call it, then on), finish,
+    close; (the result, the run-time error or None)."""
+    from corpet_cosim.errors import CorpetError
+
+    error = None
+    try:
+        if midway is not None:
+            sim.run(until=sim.stop / 2)
+            midway(sim)
+        sim.run()
+    except CorpetError as exc:
+        error = exc
+    sim.finish()
+    result = sim.result()
+    sim.close()
+    return result, error
+
+
 def event_log(sim: Simulation) -> str:
     """The events.csv text of a finished in-memory simulation."""
     buf = io.StringIO()

@@ -17,7 +17,7 @@ import pytest
 from corpet_cosim.api import Simulation, load_scenario
 from corpet_cosim.engine import compiled_control
 from corpet_cosim.errors import CorpetError
-from helpers import SCENARIOS, event_log, scenario_copy
+from helpers import SCENARIOS, event_log, run_to_end, scenario_copy
 
 IGNORED = {"wall_time_s", "preflight", "control"}
 
@@ -35,15 +35,7 @@ def _numbers(report: dict) -> str:
 
 def _run(loaded, compiled: bool, stop: float | None = None):
     sim = Simulation(loaded, stop=stop, compiled_control=compiled)
-    error = None
-    try:
-        sim.run()
-    except CorpetError as exc:
-        error = exc
-    sim.finish()
-    result = sim.result()
-    sim.close()
-    return sim, result, error
+    return (sim, *run_to_end(sim))
 
 
 def _assert_identical(loaded, stop=None, *, expect_error=False):
@@ -167,7 +159,9 @@ def test_preloading_gives_the_kernels_of_a_real_run(paper):
     warm_types = tuple(numba.typeof(a) for a in compiled_control.states_warmup_args(1, 2))
     assert compiled.states.signatures[0] == warm_types
     # a follower on its own (a disturbance: one call per follower, as a group of one) too
-    loaded = load_scenario(SCENARIOS / "paper_complex_nonlinear.yaml", {"followers.agents.f2.disturbance": "0.1"})
+    loaded = load_scenario(
+        SCENARIOS / "paper_complex_nonlinear.yaml", {"followers.agents.f2.disturbance": "0.1"}
+    )
     sim = Simulation(loaded, stop=0.05)
     sim.run()
     assert sim._compiled is not None and not sim._compiled.one_call

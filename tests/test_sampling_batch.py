@@ -6,13 +6,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_compiled_control import RAGGED, _numbers
 
 from corpet_cosim.api import Simulation, load_scenario
 from corpet_cosim.engine import sampling
-from corpet_cosim.errors import CorpetError
 from corpet_cosim.network.trigger import Always
-from helpers import SCENARIOS, event_log
-from test_compiled_control import RAGGED, _numbers
+from helpers import SCENARIOS, event_log, run_to_end
 
 
 def _one_by_one(self, tick):
@@ -25,17 +24,7 @@ def _run(loaded, stop, batched, monkeypatch, midway=None):
         if not batched:
             m.setattr(sampling.ClockBatch, "sample", _one_by_one)
         sim = Simulation(loaded, stop=stop)
-        error = None
-        try:
-            if midway is not None:
-                sim.run(until=stop / 2)
-                midway(sim)
-            sim.run()
-        except CorpetError as exc:
-            error = exc
-        sim.finish()
-        result = sim.result()
-        sim.close()
+        result, error = run_to_end(sim, midway)
     return sim, result, error
 
 
@@ -86,6 +75,6 @@ def test_a_rule_set_on_a_channel_during_the_run_takes_the_generic_cycle(paper, m
         ch.trigger = Always()
 
     loaded = load_scenario(SCENARIOS / "paper_matched_delay.yaml")
-    sim, result = _assert_same(loaded, 3.0, monkeypatch, midway=swap)
+    sim, _ = _assert_same(loaded, 3.0, monkeypatch, midway=swap)
     swapped = next(c for c in sim.channels if (c.sender, c.receiver) == ("f1", "f2"))
     assert swapped.stats.count > 1.5 / 0.02  # every sample of the second half transmitted
