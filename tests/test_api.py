@@ -209,3 +209,16 @@ def test_a_control_law_registered_from_python_replaces_the_predictor():
     assert np.allclose(s["U_f1"][:-1], expected[:-1], atol=1e-9)
     with pytest.raises(corpet.ScenarioError, match="unknown control law 'proportional'"):
         corpet.load_scenario(MATCHED, {"controller.law": "proportional"})
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_an_observers_arrays_are_updated_in_place_between_runs(fmus, compiled):
+    """docs/api.md: what is read between ``run`` calls is the observer's own array, which the
+    run goes on updating (both paths), so a value to keep is copied."""
+    loaded = corpet.load_scenario(MATCHED)
+    with corpet.Simulation(loaded, stop=2.0, compiled_control=compiled) as sim:
+        sim.run(until=1.0)
+        obs = sim.followers["f2"].observer
+        held, kept = obs.v_hat, obs.v_hat.copy()
+        sim.run()
+        assert obs.v_hat is held and not np.array_equal(held, kept)
