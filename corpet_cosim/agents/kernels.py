@@ -152,6 +152,37 @@ def expm_apply_into(
 
 
 @njit(cache=True)
+def observers_step(
+    values: np.ndarray,
+    off: np.ndarray,
+    half: np.ndarray,
+    full: np.ndarray,
+    signs: np.ndarray,
+    S_hat: np.ndarray,
+    dS: np.ndarray,
+    v_hat: np.ndarray,
+    kappa2: np.ndarray,
+    rows: np.ndarray,
+    steps: np.ndarray,
+    hs: np.ndarray,
+    count: int,
+    work: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """:func:`observer_steps_into` for the observers ``rows[:count]`` of a group (row g: its
+    tracks are rows ``off[g]`` .. ``off[g + 1] - 1`` of ``values``, ``half``, ``full``,
+    ``signs``), each with its own step ``hs[j]`` taken ``steps[j]`` times: what
+    ``DistributedObserver.advance_to`` does for each (engine/sampling.py)."""
+    for j in range(count):
+        g = rows[j]
+        lo = off[g]
+        hi = off[g + 1]
+        observer_steps_into(
+            values[lo:hi], half[lo:hi], full[lo:hi], signs[lo:hi], S_hat[g], dS[g], v_hat[g], kappa2[g],
+            hs[j], steps[j], work,
+        )  # fmt: skip
+
+
+@njit(cache=True)
 def leader_states(
     S: np.ndarray, v0: np.ndarray, ts: np.ndarray, V: np.ndarray
 ) -> None:  # pragma: no cover - compiled

@@ -6,7 +6,8 @@ transmit). For an observer channel with the built-in decaying threshold whose se
 the leader or a follower of the compiled group that runs its state passes in one call
 (``engine/compiled_control.py``: its observers' Ŝ_i, v̂_i are rows of the group's arrays),
 the decision needs nothing but those rows and the channel's reference, so
-:meth:`ClockBatch.sample` advances each such sender's observer to τ once, decides all these
+:meth:`ClockBatch.sample` advances the senders' observers to τ in one call
+(``kernels.observers_step``, each as its ``advance_to`` would), decides all these
 channels in one call (``kernels.observer_decide_all``, which runs ``observer_decide`` per
 channel) and then goes through the channels in their order: a decided channel counts its
 sample and transmits when its rule fired; any other channel (a sensor channel, another
@@ -20,11 +21,12 @@ at once, changes only the rate of an observer its own read has already advanced 
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from corpet_cosim.agents.kernels import observer_decide_all
+from corpet_cosim.agents.kernels import observer_decide_all, observers_step
 from corpet_cosim.network.channel import _ROUNDOFF, Channel, ObserverChannel
 from corpet_cosim.scenario.loader import LEADER
 
@@ -79,6 +81,48 @@ class ClockBatch:
             if ch.sender != LEADER:
                 first.setdefault(ch.sender)
         self.senders = [sim.followers[name].observer for name in first]
+        self.sender_rows = [index[name] for name in first]
+        if group is not None:  # their steps to τ in one call (observers_step)
+            self.group = group
+            M = group.VALUES.shape[0]
+            self.HS, self.FS = np.zeros((M, nv, nv)), np.zeros((M, nv, nv))
+            self.kappa2 = np.array([o.kappa2 for o in group.observers])
+            n = len(self.senders)
+            self.step_rows = np.zeros(n, dtype=np.int64)
+            self.step_n = np.zeros(n, dtype=np.int64)
+            self.step_h = np.zeros(n)
+            self.work = np.zeros((10, nv))
+            #: the propagator pair whose values are in HS/FS, per row of the group
+            self.props: list[Any] = [None] * len(group.observers)
+
+    def _advance(self, t: float) -> None:
+        """Each sender's observer to τ = ``t``, as ``DistributedObserver.advance_to`` takes it
+        (the same step, the same propagators from its cache), the steps in one call."""
+        group = self.group
+        off, HS, FS, props = group.off, self.HS, self.FS, self.props
+        rows, steps, hs = self.step_rows, self.step_n, self.step_h
+        count = 0
+        for g, obs in zip(self.sender_rows, self.senders, strict=True):
+            span = t - obs.t
+            if span <= 0.0:
+                continue
+            n = max(1, math.ceil(span / obs.max_step - 1e-9))
+            h = span / n
+            pair = obs._last_props if h == obs._last_h else obs._propagators(h)
+            if pair is not props[g]:
+                lo, hi = off[g], off[g + 1]
+                HS[lo:hi], FS[lo:hi] = pair
+                props[g] = pair
+            rows[count] = g
+            steps[count] = n
+            hs[count] = h
+            count += 1
+            obs.t = t
+        if count:
+            observers_step(
+                group.VALUES, off, HS, FS, group.SIGNS, group.SH, group.DSH, group.VH, self.kappa2, rows,
+                steps, hs, count, self.work,
+            )  # fmt: skip
 
     def sample(self, tick: int) -> None:
         """Every channel of the clock samples at ``tick`` (true time), in order."""
@@ -89,8 +133,8 @@ class ClockBatch:
             return
         sim = self.sim
         t = sim.tb.seconds(tick)
-        for obs in self.senders:
-            obs.advance_to(t)
+        if self.senders:
+            self._advance(t)
         v0 = sim.leader_state(tick) if self.leader else self.no_leader
         active, refs, SR, VR, TB = self.active, self.refs, self.SR, self.VR, self.TB
         deciding = False
