@@ -421,3 +421,21 @@ def test_halves_that_fail_leave_the_groups_arrays_as_they_were(paper, monkeypatc
         np.testing.assert_array_equal(a, b)
     group.release()
     sim.close()
+
+
+def test_the_helper_compiles_the_signatures_a_run_calls(paper):
+    """What the cold-start helper (agents/warm.py) compiles is useful only if a run calls the
+    kernels with the same types: after the helper's calls in this process, a run of the paper
+    scenario adds no second signature to any of them."""
+    from corpet_cosim.agents import kernels, warm
+
+    warm.warm_kernels()
+    shared = (
+        kernels.observer_steps_into, kernels.observers_step, kernels.estimate_errors,
+        kernels.observer_decide_all, kernels.leader_states,
+    )  # fmt: skip
+    before = {f.py_func.__name__: list(f.signatures) for f in shared}
+    with Simulation(load_scenario(SCENARIOS / "paper_matched_delay.yaml"), stop=0.1) as sim:
+        sim.run()
+    assert {f.py_func.__name__: list(f.signatures) for f in shared} == before
+    assert all(len(v) == 1 for v in before.values())

@@ -88,6 +88,8 @@ def warm_kernels() -> None:
     kernels.observer_steps_into(np.zeros((2, 2)), props, props, np.ones(2), S, S, v, 1.0, 1e-3, 1, work)
     estimate_errors(S, S, v, v)
     rows = np.zeros(1, dtype=np.int64)
+    off = np.zeros(2, dtype=np.int64)
+    kernels.observers_step(np.zeros((2, 2)), off, props, props, v, props, props, S, v, rows, rows, v, 0, work)
     fires = np.zeros(1, dtype=np.bool_)
     observer_decide_all(props, S, S, v, rows, props, S, v, 0.0, S, S, 1e-15, rows, fires, np.zeros(4))
     observer_decide(S, v, S, v, 0.0, 0.0, v, v, 1e-15, np.zeros(4))
