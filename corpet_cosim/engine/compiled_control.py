@@ -57,13 +57,13 @@ WORK_PER_CALL = 65536
 #: False`` turns that off (a sweep's points do: its workers use the cores already)
 SPLIT_FOLLOWERS = 32
 SPLIT = True
+_NOTHING = np.zeros((1, 1, 1))
 
 
 def _cores() -> int:
     """The cores this process may run on."""
     affinity = getattr(os, "sched_getaffinity", None)
     return len(affinity(0)) if affinity is not None else os.cpu_count() or 1
-_NOTHING = np.zeros((1, 1, 1))
 
 
 def why_not(f: Follower, sim: Simulation) -> str | None:
@@ -353,10 +353,10 @@ class CompiledGroup:
         #: at most this many instants a call: a state pass's releases were pushed before it
         self.max_state = min((m.f.delay_ticks - 1) // self.period + 1 for m in members)
         self._split(G)
-        self.states = first.ctl.model.compiled.states
+        self.states = first.states
         #: the state passes in one call (``_states``) when no follower has a disturbance input
         #: (evaluated in Python per instant); else one call per follower
-        self.one_call = self.states is not None and all(m.f.disturbance is None for m in members)
+        self.one_call = all(m.f.disturbance is None for m in members)
         if self.one_call:
             self._stack_states()
         return True
@@ -368,17 +368,16 @@ class CompiledGroup:
         if not SPLIT or G < SPLIT_FOLLOWERS or _cores() < 2:
             return
         h = G // 2
-        whole = (self.XS, self.SS, self.VS, self.hist, self.params, self.sim.F, self.K, self.ring_t)
-        rest = (self.ring_v, self.ring_s, self.last, self.US, self.lim)
+        #: each half's status (``_controls``' third status array)
+        self.half_status = (np.zeros(3, dtype=np.int64), np.zeros(3, dtype=np.int64))
 
-        def half(part: slice, status: Array) -> tuple[tuple[Any, ...], tuple[Any, ...]]:
-            head = tuple(a if a is self.sim.F else a[part] for a in whole) + tuple(a[part] for a in rest)
-            return head, (self.delays[part], status)
+        def half(part: slice, status: Any) -> tuple[tuple[Any, ...], tuple[Any, ...]]:
+            """``_controls``' arguments for the followers in ``part``, around (tick, period)."""
+            before = (self.XS[part], self.SS[part], self.VS[part], self.hist[part], self.params[part])
+            after = (self.ring_t[part], self.ring_v[part], self.ring_s[part], self.last[part], self.US[part])
+            return (*before, self.sim.F, self.K[part], *after, self.lim[part]), (self.delays[part], status)
 
-        self.halves = (
-            half(slice(0, h), np.zeros(3, dtype=np.int64)),
-            half(slice(h, G), np.zeros(3, dtype=np.int64)),
-        )
+        self.halves = (half(slice(0, h), self.half_status[0]), half(slice(h, G), self.half_status[1]))
         self._changed = [self.hist, self.params, self.ring_t, self.ring_v, self.ring_s, self.last, self.US]
 
     def _stack_states(self) -> None:
@@ -473,7 +472,6 @@ class CompiledGroup:
         self._propagators(float(ts[0]), h1 if count > 1 else None)
         gstat, STATUS, members = self.gstat, self.STATUS, self.members
         states = self.states
-        assert states is not None  # one_call
         #: the last failure: (instant, follower, the model's exception or None for a status)
         last: tuple[int, int, BaseException | None] | None = None
         gstat[:] = (0, count, -1)
@@ -635,9 +633,7 @@ class CompiledGroup:
         status = self.status
         status[:] = 0
         failure: tuple[int, int, BaseException] | None = None
-        if self.halves is not None and self._controls_in_halves(tick):
-            pass  # no failure in either half: the one call's result
-        else:
+        if self.halves is None or not self._controls_in_halves(tick):  # (True: no failure)
             failure = self._controls_once(tick, ts)
         for p, member in enumerate(members):
             member.ctl._head = int(self.params[p, 0])
@@ -688,7 +684,7 @@ class CompiledGroup:
             later.result()
         except (ArithmeticError, ValueError):
             ok = False
-        if ok and low[1][1][0] == 0 and high[1][1][0] == 0:
+        if ok and all(status[0] == 0 for status in self.half_status):
             return True
         for array, copy in zip(self._changed, saved, strict=True):
             array[...] = copy
