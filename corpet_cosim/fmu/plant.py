@@ -134,15 +134,13 @@ class DirectHandles:
     (``engine/compiled_control.py``, calling through ``fmu/ccall.py``): ``addresses`` =
     (component, input value references, input values, output value references, output
     values, ``fmi2SetReal``, ``fmi2DoStep``, ``fmi2GetReal``, the call tracker's slot field and
-    time field, 0 when not supervised); ``inputs``/``outputs`` share the plant's buffers; the
-    call tracker's slot and its fields when supervised (else -1, None)."""
+    time field, 0 when not supervised); ``inputs``/``outputs`` share the plant's buffers;
+    ``slot``: the plant's slot in the call tracker when supervised (else -1)."""
 
     addresses: Any
     inputs: Any
     outputs: Any
     slot: int
-    track_slot: Any
-    track_time: Any
 
 
 #: per (FMPy class, unzip folder, model identifier), an FMPy object that is never instantiated:
@@ -251,22 +249,17 @@ class Plant:
         fn = self._fn
         component: Any = self._component
         comp = int((component.value if isinstance(component, ctypes.c_void_p) else component) or 0)
-        track_slot = track_time = None
         fields = [0, 0]
         if self._track is not None:
             base = ctypes.addressof(self._track)
             kind = type(self._track)
             fields = [base + kind.slot.offset, base + kind.time.offset]
-            track_slot = np.ctypeslib.as_array((ctypes.c_int32 * 1).from_address(fields[0]))
-            track_time = np.ctypeslib.as_array((ctypes.c_double * 1).from_address(fields[1]))
         functions = [_address(fn[name]) for name in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")]
         return DirectHandles(
             addresses=np.array([comp, *self._in_ptr, *self._out_ptr, *functions, *fields], dtype=np.uint64),
             inputs=np.ctypeslib.as_array(self._in_val),
             outputs=np.ctypeslib.as_array(self._out_val),
             slot=self._slot if self._track is not None else -1,
-            track_slot=track_slot,
-            track_time=track_time,
         )
 
     def _mark(self) -> None:
