@@ -3,7 +3,8 @@
     .venv/bin/python benchmarks/run_all.py [--quick]
 
 1. paper scenario (paper_matched_delay.yaml, 4 followers, 20 s, 1 ms): wall time of the
-   simulation and of a whole ``corpet run`` (files and figures included), and the ratio to
+   simulation and of a whole ``corpet run`` (with and without figures, the best of three
+   alternating runs each; what the figures add is the difference), and the ratio to
    the FMU floor: the same plant FMUs stepped through the same communication points with
    FMPy alone (set input, doStep, get output every control period), measured here too;
 2. scaling: N = 4, 16, 64, 256 (``--large``: and 1024) followers on a seeded sparse random
@@ -24,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import random
 import subprocess
 import sys
@@ -68,11 +70,12 @@ def paper_benchmark() -> dict[str, float]:
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [sys.executable, "-m", "corpet_cosim.cli", "run", str(PAPER), "--quiet"]
         subprocess.run([*cmd, "--out", f"{tmp}/warm"], check=True, cwd=ROOT)  # fills the JIT cache
-        walls = {}
-        for label, extra in (("cli_s", ["--no-figures"]), ("cli_figures_s", [])):
-            t0 = time.perf_counter()
-            subprocess.run([*cmd, "--out", f"{tmp}/{label}", *extra], check=True, cwd=ROOT)
-            walls[label] = time.perf_counter() - t0
+        walls = {"cli_s": math.inf, "cli_figures_s": math.inf}
+        for _ in range(3):  # alternating, the best of three each: figures_s is their difference
+            for label, extra in (("cli_s", ["--no-figures"]), ("cli_figures_s", [])):
+                t0 = time.perf_counter()
+                subprocess.run([*cmd, "--out", f"{tmp}/{label}", *extra], check=True, cwd=ROOT)
+                walls[label] = min(walls[label], time.perf_counter() - t0)
     floor = fmu_floor(loaded.scenario.time.stop, loaded.scenario.time.control_period)
     t0 = time.perf_counter()  # the floor as a whole process (interpreter, imports, extraction)
     subprocess.run(
@@ -207,7 +210,8 @@ def main() -> None:
     print(
         f"paper scenario 4 × 20 s: simulation {paper['simulation_s']:.2f} s (target ≤ 3), "
         f"{per_instant:.1f} µs per follower and control instant; whole `corpet run` process "
-        f"{paper['cli_s']:.2f} s, {paper['cli_figures_s']:.2f} s with figures; FMU floor (FMPy alone) "
+        f"{paper['cli_s']:.2f} s, {paper['cli_figures_s']:.2f} s with figures (best of 3 each: the figures "
+        f"add {paper['cli_figures_s'] - paper['cli_s']:.2f} s, target ≤ 0.5); FMU floor (FMPy alone) "
         f"{paper['fmu_floor_s']:.2f} s; ratio {paper['ratio']:.2f} (target ≤ 1.0)"
     )
     print(

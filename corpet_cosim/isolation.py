@@ -1,8 +1,9 @@
 """A run in a supervised child process: a plant FMU that crashes or hangs cannot take it down.
 
 ``corpet run`` (and each sweep point) forks once; the child runs the simulation exactly as
-an in-process run does and writes the run folder itself. The parent only waits, and
-steps in when the child cannot finish:
+an in-process run does and writes the run folder itself. The parent waits — for ``corpet
+run`` it imports matplotlib meanwhile and draws the figures once the child has written the
+folder (docs/run-folder.md, "Figures") — and steps in when the child cannot finish:
 
 * the child is killed by a signal (SIGSEGV, SIGABRT, SIGBUS, ...) or exits from inside
   an FMU (``exit()``): the parent finalises the folder — every row the child wrote is
@@ -262,11 +263,16 @@ class Ending:
 
 
 def supervise(
-    target: Callable[[], Any], *, timeout: float | None = None
+    target: Callable[[], Any],
+    *,
+    timeout: float | None = None,
+    while_waiting: Callable[[], None] | None = None,
 ) -> tuple[Any, Ending | None, _Supervision, CallTracker]:
     """Run ``target()`` in a child. Returns its result (or re-raises its exception) with
     ``Ending=None``, or ``(None, Ending, ...)`` when the child crashed, hung past a stop
-    request, or was killed."""
+    request, or was killed. ``while_waiting`` runs in a thread of this process, started
+    after the fork (a thread forked mid-import would leave the child's import lock held)
+    and joined before this returns; what it raises is ignored."""
     buf = mmap.mmap(-1, ctypes.sizeof(_Shared))
     shared = _Shared.from_buffer(buf)
     shared.slot = -1
@@ -285,11 +291,17 @@ def supervise(
         os.close(read_fd)
         _child_main(write_fd, shared, buffers, target)
     os.close(write_fd)
+    helper = None
+    if while_waiting is not None:
+        helper = threading.Thread(target=_quietly, args=(while_waiting,), name="corpet-while-waiting")
+        helper.start()
     sup = _Supervision()
     try:
         status, asked = _wait(pid, read_fd, sup, timeout)
     finally:
         os.close(read_fd)
+        if helper is not None:
+            helper.join()
     if shared.ck_index >= 0:
         k = shared.ck_index
         sup.metrics = pickle.loads(buffers[k * CHECKPOINT_BYTES : k * CHECKPOINT_BYTES + shared.ck_len[k]])
@@ -301,6 +313,12 @@ def supervise(
             ending = Ending("timeout", _timeout_message(timeout, tracker, shared), None)
         return sup.result[1], ending, sup, tracker
     return None, _ending(status, asked, timeout, tracker, shared), sup, tracker
+
+
+def _quietly(job: Callable[[], None]) -> None:
+    """``job()``; a failure only means that what it prepares is done later, where it is needed."""
+    with contextlib.suppress(Exception):
+        job()
 
 
 def _wait(pid: int, read_fd: int, sup: _Supervision, timeout: float | None) -> tuple[int, str | None]:
@@ -511,28 +529,46 @@ def run_scenario_supervised(
     timeout: float | None = None,
     interrupt: Any = None,
 ) -> Any:
-    """``api.run_to_folder`` in a supervised child; the same ``RunOutcome``, whatever the FMUs do."""
+    """``api.run_to_folder`` in a supervised child; the same ``RunOutcome``, whatever the FMUs do.
+
+    Where this process has no other thread (``corpet run``), the figures are rendered here
+    once the child has written the folder, and matplotlib is made ready in a thread while
+    the child simulates (:func:`corpet_cosim.report.figures.prepare`): the figures then add
+    only their drawing to the run's wall time. Elsewhere (a sweep point in a dask worker's
+    thread) the child renders them, as an unsupervised run does."""
     from corpet_cosim.api import RunOutcome, run_to_folder
     from corpet_cosim.report import folder
 
     out = Path(out_dir)
     t0 = time.perf_counter()
+    here = figures and hasattr(os, "fork") and threading.active_count() == 1
 
     def target() -> Any:
         return run_to_folder(
-            scenario, out, overrides=overrides, progress=progress, figures=figures, interrupt=interrupt
+            scenario,
+            out,
+            overrides=overrides,
+            progress=progress,
+            figures=figures and not here,
+            interrupt=interrupt,
         )
 
     if not hasattr(os, "fork"):  # pragma: no cover (Windows): no isolation
         return target()
 
-    outcome, ending, sup, _ = supervise(target, timeout=timeout)
+    from corpet_cosim.report.figures import prepare, render_all
+
+    outcome, ending, sup, _ = supervise(target, timeout=timeout, while_waiting=prepare if here else None)
     if ending is None:
+        if here:
+            render_all(out, outcome.report)
         return outcome
     if outcome is not None:  # a timeout the child obeyed: its folder is complete, re-label it
         report = outcome.report
         report["error"] = ending.message
         folder.write_report(out, report)
+        if here:
+            render_all(out, report)
         outcome.interrupted = False
         outcome.error = SimulationError(ending.message)
         return outcome

@@ -163,20 +163,40 @@ def test_figures_rendered_in_two_processes_are_the_same_files(tmp_path):
 
 
 def test_a_failing_figure_child_leaves_its_figures_to_the_parent(tmp_path, monkeypatch):
+    """The child fails on the first figure it takes from the queue: that one and every
+    figure still queued are rendered by the parent, the files those of one process."""
     import os
 
-    from corpet_cosim.report import figures
-
     parent = os.getpid()
-    original = figures._inter_event_histograms
+    original = Figure.savefig
 
-    def only_here(*args: Any, **kwargs: Any) -> None:
+    def only_here(self: Any, *args: Any, **kwargs: Any) -> None:
         if os.getpid() != parent:
             raise RuntimeError("the child fails")
-        original(*args, **kwargs)
+        original(self, *args, **kwargs)
 
-    monkeypatch.setattr(figures, "_inter_event_histograms", only_here)
+    monkeypatch.setattr(Figure, "savefig", only_here)
     run = _folder(tmp_path, ["f1", "f2", "f3", "f10"], "petm", EVENTS)
     names, files = _rendered(run, parallel=True)
     assert "inter_event.png" in names and all(files.values())
     assert names == _rendered(run, parallel=False)[0]
+
+
+def test_two_processes_take_the_figures_from_one_queue_each_exactly_once(tmp_path, monkeypatch):
+    """Both processes render (the queue is shared), and no figure is rendered twice."""
+    import os
+
+    log = tmp_path / "saved.txt"
+    original = Figure.savefig
+
+    def logged(self: Any, path: Any, *args: Any, **kwargs: Any) -> None:
+        original(self, path, *args, **kwargs)
+        with log.open("a") as fh:
+            fh.write(f"{os.getpid()} {Path(path).name}\n")
+
+    monkeypatch.setattr(Figure, "savefig", logged)
+    run = _folder(tmp_path, ["f1", "f2", "f3", "f10"], "petm", EVENTS)
+    names, _ = _rendered(run, parallel=True)
+    lines = [line.split(" ") for line in log.read_text().splitlines()]
+    assert sorted(name for _, name in lines) == sorted(names)
+    assert len({pid for pid, _ in lines}) == 2

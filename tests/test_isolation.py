@@ -213,3 +213,107 @@ def test_a_row_cut_off_by_the_crash_is_dropped(tmp_path, data, kept):
     path.write_bytes(data)
     _trim_partial_line(path)
     assert path.read_bytes() == kept
+
+
+def _record_pids(monkeypatch, log: Path) -> None:
+    """Every call of figures.prepare and figures.render_all appends "name pid thread" to ``log``
+    (the child is a fork, so the patches reach it too)."""
+    import threading
+
+    from corpet_cosim.report import figures
+
+    for name in ("prepare", "render_all"):
+        original = getattr(figures, name)
+
+        def recorded(*args, _original=original, _name=name, **kwargs):
+            with log.open("a") as fh:
+                fh.write(f"{_name} {os.getpid()} {threading.current_thread().name}\n")
+            return _original(*args, **kwargs)
+
+        monkeypatch.setattr(figures, name, recorded)
+
+
+_SUPERVISED = """
+import json, os, sys
+from pathlib import Path
+sys.path.insert(0, {tests!r})
+from test_isolation import _record_pids
+from corpet_cosim.isolation import run_scenario_supervised
+
+class Patch:  # what pytest's monkeypatch does, in a process of its own
+    def setattr(self, obj, name, value):
+        setattr(obj, name, value)
+
+_record_pids(Patch(), Path({log!r}))
+outcome = run_scenario_supervised({scenario!r}, {out!r}, figures=True)
+print(json.dumps({{"pid": os.getpid(), "error": None if outcome.error is None else str(outcome.error)}}))
+"""
+
+
+def test_the_supervisor_renders_the_figures_and_prepares_matplotlib_while_the_child_simulates(fmus, tmp_path):
+    """`corpet run` (a process with one thread): the child only simulates; the parent
+    imports matplotlib in a thread meanwhile and renders the figures once the folder is
+    written — the files one process renders from that folder. In a process of its own,
+    since the test process may have threads of earlier tests (dask's)."""
+    import shutil
+
+    from corpet_cosim.report import figures
+
+    log, out = tmp_path / "calls.txt", tmp_path / "run"
+    code = _SUPERVISED.format(
+        tests=str(ROOT / "tests"), log=str(log), scenario=str(scenario(tmp_path, 0)), out=str(out)
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True)
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    assert result["error"] is None
+    assert log.read_text().split("\n")[:-1] == [
+        f"prepare {result['pid']} corpet-while-waiting",
+        f"render_all {result['pid']} MainThread",
+    ]
+    stems = {"observer", "events", "outputs", "transmissions", "inter_event", "cumulative_transmissions"}
+    assert {p.name for p in (out / "figures").iterdir()} == {f"{s}.png" for s in stems}
+    files = {p.name: p.read_bytes() for p in (out / "figures").iterdir()}
+    again = tmp_path / "again"
+    shutil.copytree(out, again)
+    shutil.rmtree(again / "figures")
+    figures.render_all(again, json.loads((out / "report.json").read_text()), parallel=False)
+    assert files == {p.name: p.read_bytes() for p in (again / "figures").iterdir()}
+
+
+def test_with_another_thread_running_the_child_renders_the_figures(fmus, tmp_path, monkeypatch):
+    """A sweep point runs in a dask worker's thread: the parent has threads, so the child
+    renders the figures itself, as an unsupervised run does, and nothing is prepared."""
+    import threading
+
+    from corpet_cosim.isolation import run_scenario_supervised
+
+    log = tmp_path / "calls.txt"
+    _record_pids(monkeypatch, log)
+    release = threading.Event()
+    other = threading.Thread(target=release.wait)
+    other.start()
+    try:
+        outcome = run_scenario_supervised(scenario(tmp_path, 0), tmp_path / "run", figures=True)
+    finally:
+        release.set()
+        other.join()
+    assert outcome.error is None
+    [call] = log.read_text().split("\n")[:-1]
+    name, pid, thread = call.split(" ")
+    assert (name, thread) == ("render_all", "MainThread") and int(pid) != os.getpid()
+    assert (tmp_path / "run" / "figures" / "outputs.png").is_file()
+
+
+def test_a_failed_run_and_a_timed_out_run_keep_their_figures(fmus, tmp_path):
+    """A SimulationError (an FMU error status) and a --timeout the child obeys both leave a
+    complete folder, figures included, rendered by the supervising process."""
+    failed = tmp_path / "failed"
+    assert main(["run", str(scenario(tmp_path, 2)), "--out", str(failed), "--quiet"]) == 1
+    assert json.loads((failed / "report.json").read_text())["complete"] is False
+    assert (failed / "figures" / "outputs.png").is_file()
+    timed = tmp_path / "timed"
+    long_run = scenario(tmp_path, 0, stop=60.0)
+    assert main(["run", str(long_run), "--out", str(timed), "--quiet", "--timeout", "1"]) == 1
+    report = json.loads((timed / "report.json").read_text())
+    assert "time limit of 1 s" in report["error"] and report["simulated_time"] < 60.0
+    assert (timed / "figures" / "outputs.png").is_file()

@@ -17,6 +17,15 @@ import yaml
 
 from corpet_cosim.report.folder import FIGURE_STEMS, RESOLVED
 
+#: The resolution of every figure (dots per inch). Figures are created at it, not only saved
+#: at it, so that the text extents ``tight_layout`` measures are the ones the saved drawing
+#: reuses (matplotlib caches them per resolution).
+DPI = 110
+
+#: zlib's level for the PNG files: 3 writes them ≈ 35 % faster than PIL's default 6, ≈ 6 %
+#: larger (measured on the paper scenario's figures).
+PNG_COMPRESSION = 3
+
 #: Above this many followers a figure colours them by a colour map with a colour bar
 #: instead of listing every follower in a legend.
 MAX_LEGEND_AGENTS = 10
@@ -246,6 +255,28 @@ def _event_figures(
         save(fig, stem)
 
 
+def prepare() -> None:
+    """Do, before there is anything to draw, what the first figure of a process would do
+    first: import matplotlib (≈ 0.4 s) and load the fonts. ``corpet run`` calls it in a thread of the
+    supervising process while the child simulates (``corpet_cosim/isolation.py``), so the
+    figures start at once when the run ends. Draws nothing to any file."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from corpet_cosim.report.ticks import plain_log_labels
+
+    fig, ax = plt.subplots(figsize=(2, 2), dpi=DPI)
+    ax.semilogy([0.0, 1.0], [1e-3, 1e2], label="v̂ → y")
+    ax.set_title("e_i = y_i − y0")
+    ax.legend()
+    plain_log_labels(fig)
+    fig.tight_layout()
+    fig.canvas.draw()
+    plt.close(fig)
+
+
 def render_all(run_dir: Path, report: dict[str, Any], *, parallel: bool | None = None) -> list[Path]:
     """Render every figure of a run folder into ``figures/``; return the files written.
 
@@ -257,6 +288,8 @@ def render_all(run_dir: Path, report: dict[str, Any], *, parallel: bool | None =
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    from corpet_cosim.report.ticks import plain_log_labels
 
     fig_dir = run_dir / "figures"
     fig_dir.mkdir(exist_ok=True)
@@ -274,9 +307,13 @@ def render_all(run_dir: Path, report: dict[str, Any], *, parallel: bool | None =
         if stem not in FIGURE_STEMS:  # prepare_run_folder removes only the figures it knows
             raise RuntimeError(f"figure {stem!r} is not in report.folder.FIGURE_STEMS; add it there")
         path = fig_dir / f"{stem}.png"
+        plain_log_labels(fig)
         if fig.get_layout_engine() is None:
             fig.tight_layout()
-        fig.savefig(path, dpi=110)
+            # tight_layout leaves a placeholder layout engine behind, for which savefig would
+            # draw the whole figure once more before drawing it (the same file without it)
+            fig.set_layout_engine(None)
+        fig.savefig(path, dpi=DPI, pil_kwargs={"compress_level": PNG_COMPRESSION})
         plt.close(fig)
         written.append(path)
 
@@ -329,55 +366,76 @@ def render_all(run_dir: Path, report: dict[str, Any], *, parallel: bool | None =
         lambda: _inter_event_histograms(events, report, name, save, plt),
         lambda: _cumulative_transmissions(events, report, name, save, plt),
     ]
-    #: rendered by the child: about half of the drawing time (measured on the paper scenario)
-    child_jobs = {1, 2, 5}
     if parallel is None:
         parallel = hasattr(os, "fork") and threading.active_count() == 1
-    return _run_jobs(jobs, child_jobs if parallel else set(), written)
+    with matplotlib.rc_context({"figure.dpi": DPI, "figure.autolayout": False}):
+        return _run_jobs(jobs, parallel, written)
 
 
-def _run_jobs(jobs: list[Callable[[], None]], child_jobs: set[int], written: list[Path]) -> list[Path]:
-    """Run the figure jobs, those in ``child_jobs`` in a forked child; return the files in
-    job order. Each job appends what it saves to ``written``."""
+#: The order in which the figure jobs of :func:`render_all` are taken: the longest first
+#: (measured on the paper scenario: outputs, inter-event times, observer, ...), so that two
+#: processes taking them one at a time end at about the same time.
+JOB_ORDER = (2, 5, 0, 4, 6, 3, 1)
+
+
+def _run_jobs(jobs: list[Callable[[], None]], parallel: bool, written: list[Path]) -> list[Path]:
+    """Run the figure jobs; return the files in job order. Each job appends what it saves
+    to ``written``.
+
+    In parallel, this process and a forked child take the jobs one at a time from a
+    queue — a pipe holding one byte per job, in :data:`JOB_ORDER`: a one-byte read from a
+    pipe takes exactly one byte, whoever reads — until it is empty. The child sends the
+    files of each job it finished as JSON; a job the child took and did not finish (it
+    failed or died) is rendered here."""
     done: dict[int, list[Path]] = {}
-    pid, reader = -1, -1
-    if child_jobs:
-        reader, writer = os.pipe()
-        pid = os.fork()
-        if pid == 0:  # the child: its jobs, then the files each wrote, as JSON, and out
-            code = 1
-            try:
-                os.close(reader)
-                for k in sorted(child_jobs):
-                    start = len(written)
-                    jobs[k]()
-                    done[k] = written[start:]
-                with os.fdopen(writer, "w") as fh:
-                    json.dump({str(k): [str(p) for p in v] for k, v in done.items()}, fh)
-                code = 0
-            finally:
-                os._exit(code)
-        os.close(writer)
-    for k, job in enumerate(jobs):
-        if k not in child_jobs:
+    order = [k for k in JOB_ORDER if k < len(jobs)] + [k for k in range(len(jobs)) if k not in JOB_ORDER]
+
+    def work(take: Callable[[], int | None]) -> None:
+        while (k := take()) is not None:
             start = len(written)
-            job()
+            jobs[k]()
             done[k] = written[start:]
-    if child_jobs:
+
+    if not parallel:
+        pending = iter(order)
+        work(lambda: next(pending, None))
+        return [path for k in range(len(jobs)) for path in done[k]]
+    queue_r, queue_w = os.pipe()
+    os.write(queue_w, bytes(order))
+    os.close(queue_w)  # an empty queue reads as the end of the file
+
+    def take() -> int | None:
+        byte = os.read(queue_r, 1)
+        return byte[0] if byte else None
+
+    reader, writer = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: jobs from the queue, then the files of each, as JSON, and out
+        code = 1
+        try:
+            os.close(reader)
+            work(take)
+            with os.fdopen(writer, "w") as fh:
+                json.dump({str(k): [str(p) for p in v] for k, v in done.items()}, fh)
+            code = 0
+        finally:
+            os._exit(code)
+    os.close(writer)
+    try:
+        work(take)
+    finally:  # the child is waited for even if a job failed here
+        os.close(queue_r)
         with os.fdopen(reader) as fh:
             text = fh.read()
         _, status = os.waitpid(pid, 0)
-        try:
-            sent = json.loads(text) if status == 0 else {}
-        except json.JSONDecodeError:
-            sent = {}
-        for k in sorted(child_jobs):
-            if str(k) in sent:
-                done[k] = [Path(p) for p in sent[str(k)]]
-            else:  # the child failed: render its figures here
-                start = len(written)
-                jobs[k]()
-                done[k] = written[start:]
+    try:
+        sent = json.loads(text) if status == 0 else {}
+    except json.JSONDecodeError:
+        sent = {}
+    for key, paths in sent.items():
+        done[int(key)] = [Path(p) for p in paths]
+    left = iter([k for k in order if k not in done])  # the child's, if it failed
+    work(lambda: next(left, None))
     return [path for k in range(len(jobs)) for path in done[k]]
 
 
