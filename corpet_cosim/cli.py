@@ -7,6 +7,7 @@ Exit codes: 0 ok, 1 the simulation failed, 2 bad input (scenario, FMU or usage),
 from __future__ import annotations
 
 import argparse
+import atexit
 import contextlib
 import json
 import logging
@@ -14,11 +15,12 @@ import math
 import os
 import signal
 import sys
+import threading
 import time
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from corpet_cosim import __version__
 from corpet_cosim.errors import CorpetError, Problem, ScenarioError
@@ -539,5 +541,26 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BAD_INPUT
 
 
+def entry() -> NoReturn:
+    """The ``corpet`` command: :func:`main`, then the process ends.
+
+    When ``main`` returns and no other thread is left, the exit handlers run (logging's,
+    the extraction folder's clean-up, ...) and the process ends with ``os._exit``, without
+    the interpreter's teardown — freeing, module by module, numba's dispatchers, SciPy and
+    matplotlib, which had nothing left to write: measured on the paper scenario, 0.12 s
+    of a 1.6 s ``corpet run --no-figures`` and 0.23 s with figures. Everything a run
+    writes is closed by then (the run folder's files are written atomically and closed);
+    the standard streams are flushed before. With a thread left, or where ``os._exit`` is
+    missing, the process ends the ordinary way."""
+    code = main()
+    if threading.active_count() == 1 and hasattr(os, "_exit"):
+        atexit._run_exitfuncs()
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(OSError, ValueError):  # a closed pipe: nothing left to say
+                stream.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    entry()

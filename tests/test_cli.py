@@ -207,3 +207,24 @@ def test_fmu_that_cannot_be_instantiated_exits_1_cleanly(tmp_path, fmus):
     assert "agent f1, FMU Broken.fmu" in result.stderr and "could not be instantiated" in result.stderr
     assert "Traceback" not in result.stderr
     assert not list(out.glob("*.part"))
+
+
+def test_the_command_runs_its_exit_handlers_and_flushes_its_output(tmp_path, fmus):
+    """`corpet` ends with os._exit after main (cli.entry): the exit handlers still run — the
+    FMU extraction folder is removed — and a piped stdout gets the whole summary."""
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    scenario = _short_scenario(tmp_path)
+    done = subprocess.run(
+        [sys.executable, "-m", "corpet_cosim.cli", "run", str(scenario), "--out", str(tmp_path / "run")],
+        check=False,
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env={**os.environ, "PYTHONPATH": str(ROOT), "TMPDIR": str(tmp)},
+    )
+    assert done.returncode == 0, done.stderr
+    assert "transmissions" in done.stdout and done.stdout.endswith("\n")
+    assert list(tmp.iterdir()) == []
+    bad = corpet("run", str(tmp_path / "missing.yaml"), "--out", str(tmp_path / "x"))
+    assert bad.returncode == 2 and "missing.yaml" in bad.stderr
