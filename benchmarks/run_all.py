@@ -77,11 +77,12 @@ def paper_benchmark() -> dict[str, float]:
                 subprocess.run([*cmd, "--out", f"{tmp}/{label}", *extra], check=True, cwd=ROOT)
                 walls[label] = min(walls[label], time.perf_counter() - t0)
     floor = fmu_floor(loaded.scenario.time.stop, loaded.scenario.time.control_period)
-    t0 = time.perf_counter()  # the floor as a whole process (interpreter, imports, extraction)
-    subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks" / "fmu_floor.py")], check=True, cwd=ROOT, capture_output=True
-    )
-    floor_process = time.perf_counter() - t0
+    floor_process = math.inf  # the floor as a whole process (interpreter, imports, extraction), best of 3
+    for _ in range(3):
+        t0 = time.perf_counter()
+        floor_cmd = [sys.executable, str(ROOT / "benchmarks" / "fmu_floor.py")]
+        subprocess.run(floor_cmd, check=True, cwd=ROOT, capture_output=True)
+        floor_process = min(floor_process, time.perf_counter() - t0)
     return {
         "simulation_s": sim_wall,
         **walls,
@@ -215,8 +216,8 @@ def main() -> None:
         f"{paper['fmu_floor_s']:.2f} s; ratio {paper['ratio']:.2f} (target ≤ 1.0)"
     )
     print(
-        f"whole processes: `corpet run --no-figures` {paper['cli_s']:.2f} s, FMU floor process "
-        f"{paper['floor_process_s']:.2f} s; ratio "
+        f"whole processes, best of 3 each: `corpet run --no-figures` {paper['cli_s']:.2f} s, "
+        f"FMU floor process {paper['floor_process_s']:.2f} s; ratio "
         f"{paper['cli_s'] / paper['floor_process_s']:.2f} (target ≤ 2.5)"
     )
     peer = mosaik_benchmark(20.0, 0.001)
