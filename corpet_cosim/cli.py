@@ -550,11 +550,11 @@ def entry() -> NoReturn:
     matplotlib, which had nothing left to write: measured on the paper scenario, 0.12 s
     of a 1.6 s ``corpet run --no-figures`` and 0.23 s with figures. Everything a run
     writes is closed by then (the run folder's files are written atomically and closed);
-    the standard streams are flushed before. With a thread left, or where ``os._exit`` is
-    missing, the process ends the ordinary way."""
+    the standard streams are flushed before. With a thread left the process ends the
+    ordinary way (which waits for non-daemon threads)."""
     code = main()
-    if threading.active_count() == 1 and hasattr(os, "_exit"):
-        atexit._run_exitfuncs()
+    if threading.active_count() == 1:
+        atexit._run_exitfuncs()  # CPython's own (private) runner of the atexit handlers
         for stream in (sys.stdout, sys.stderr):
             with contextlib.suppress(OSError, ValueError):  # a closed pipe: nothing left to say
                 stream.flush()

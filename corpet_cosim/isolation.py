@@ -1,6 +1,6 @@
 """A run in a supervised child process: a plant FMU that crashes or hangs cannot take it down.
 
-``corpet run`` (and each sweep point) forks once; the child runs the simulation exactly as
+``corpet run`` (and each sweep point) forks once for the simulation; the child runs it exactly as
 an in-process run does and writes the run folder itself. The parent waits — for ``corpet
 run`` it imports matplotlib meanwhile and draws the figures once the child has written the
 folder (docs/run-folder.md, "Figures") — and steps in when the child cannot finish:
@@ -52,7 +52,7 @@ import struct
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import SimpleNamespace
@@ -191,6 +191,8 @@ class _Supervision:
     metrics: tuple[float, float, dict[str, Any]] | None = None
     result: tuple[str, Any] | None = None
     buffer: bytearray = field(default_factory=bytearray)
+    #: called once, when the skeleton arrives: the child has built its simulation
+    on_built: Callable[[], None] | None = None
 
     def feed(self, data: bytes) -> None:
         self.buffer += data
@@ -202,6 +204,8 @@ class _Supervision:
             del self.buffer[: 4 + size]
             if kind == "skeleton":
                 self.skeleton = payload
+                if self.on_built is not None:
+                    self.on_built()
             else:
                 self.result = (kind, payload)
 
@@ -271,8 +275,9 @@ def supervise(
     """Run ``target()`` in a child. Returns its result (or re-raises its exception) with
     ``Ending=None``, or ``(None, Ending, ...)`` when the child crashed, hung past a stop
     request, or was killed. ``while_waiting`` runs in a thread of this process, started
-    after the fork (a thread forked mid-import would leave the child's import lock held)
-    and joined before this returns; what it raises is ignored."""
+    once the child has built its simulation (bad input fails before, and does not wait
+    for it; and after the fork: a thread forked mid-import would leave the child's import
+    lock held), and joined before this returns; what it raises is ignored."""
     buf = mmap.mmap(-1, ctypes.sizeof(_Shared))
     shared = _Shared.from_buffer(buf)
     shared.slot = -1
@@ -291,16 +296,20 @@ def supervise(
         os.close(read_fd)
         _child_main(write_fd, shared, buffers, target)
     os.close(write_fd)
-    helper = None
-    if while_waiting is not None:
-        helper = threading.Thread(target=_quietly, args=(while_waiting,), name="corpet-while-waiting")
-        helper.start()
-    sup = _Supervision()
+    helpers: list[threading.Thread] = []
+
+    def start_helper() -> None:
+        if while_waiting is not None and not helpers:
+            thread = threading.Thread(target=_quietly, args=(while_waiting,), name="corpet-while-waiting")
+            helpers.append(thread)
+            thread.start()
+
+    sup = _Supervision(on_built=start_helper)
     try:
         status, asked = _wait(pid, read_fd, sup, timeout)
     finally:
         os.close(read_fd)
-        if helper is not None:
+        for helper in helpers:
             helper.join()
     if shared.ck_index >= 0:
         k = shared.ck_index
@@ -313,6 +322,27 @@ def supervise(
             ending = Ending("timeout", _timeout_message(timeout, tracker, shared), None)
         return sup.result[1], ending, sup, tracker
     return None, _ending(status, asked, timeout, tracker, shared), sup, tracker
+
+
+@contextlib.contextmanager
+def _signals_stop_drawing() -> Iterator[None]:
+    """While this process draws the figures of a run the child has finished, SIGINT and
+    SIGTERM stop the drawing at once (``KeyboardInterrupt``: ``corpet`` exits 130; the run
+    folder is whole but for the figures not drawn yet): the ordinary interrupt, which
+    stops a simulation at its next control instant, has nothing left to stop."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def stop(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
 
 
 def _quietly(job: Callable[[], None]) -> None:
@@ -558,17 +588,21 @@ def run_scenario_supervised(
 
     from corpet_cosim.report.figures import prepare, render_all
 
+    def draw(report: dict[str, Any]) -> None:
+        with _signals_stop_drawing():
+            render_all(out, report)
+
     outcome, ending, sup, _ = supervise(target, timeout=timeout, while_waiting=prepare if here else None)
     if ending is None:
         if here:
-            render_all(out, outcome.report)
+            draw(outcome.report)
         return outcome
     if outcome is not None:  # a timeout the child obeyed: its folder is complete, re-label it
         report = outcome.report
         report["error"] = ending.message
         folder.write_report(out, report)
         if here:
-            render_all(out, report)
+            draw(report)
         outcome.interrupted = False
         outcome.error = SimulationError(ending.message)
         return outcome

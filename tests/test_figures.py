@@ -200,3 +200,31 @@ def test_two_processes_take_the_figures_from_one_queue_each_exactly_once(tmp_pat
     lines = [line.split(" ") for line in log.read_text().splitlines()]
     assert sorted(name for _, name in lines) == sorted(names)
     assert len({pid for pid, _ in lines}) == 2
+
+
+def test_a_child_failing_after_a_figure_keeps_it_and_leaves_only_the_rest(tmp_path, monkeypatch):
+    """The child finishes one figure and fails on the next: the parent draws the one it
+    failed on and everything still queued, not the finished one again."""
+    import os
+
+    parent = os.getpid()
+    log = tmp_path / "saved.txt"
+    original = Figure.savefig
+    saved_here: list[int] = []
+
+    def second_fails(self: Any, path: Any, *args: Any, **kwargs: Any) -> None:
+        if os.getpid() != parent:
+            if saved_here:
+                raise RuntimeError("the child fails on its second figure")
+            saved_here.append(1)
+        original(self, path, *args, **kwargs)
+        with log.open("a") as fh:
+            fh.write(f"{os.getpid()} {Path(path).name}\n")
+
+    monkeypatch.setattr(Figure, "savefig", second_fails)
+    run = _folder(tmp_path, ["f1", "f2", "f3", "f10"], "petm", EVENTS)
+    names, files = _rendered(run, parallel=True)
+    lines = [line.split(" ") for line in log.read_text().splitlines()]
+    assert sorted(name for _, name in lines) == sorted(names)  # each figure drawn once
+    assert [pid for pid, _ in lines].count(str(parent)) == len(names) - 1  # the child's one is kept
+    assert all(files.values())

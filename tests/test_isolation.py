@@ -238,6 +238,7 @@ import json, os, sys
 from pathlib import Path
 sys.path.insert(0, {tests!r})
 from test_isolation import _record_pids
+from corpet_cosim.errors import CorpetError
 from corpet_cosim.isolation import run_scenario_supervised
 
 class Patch:  # what pytest's monkeypatch does, in a process of its own
@@ -245,39 +246,122 @@ class Patch:  # what pytest's monkeypatch does, in a process of its own
         setattr(obj, name, value)
 
 _record_pids(Patch(), Path({log!r}))
-outcome = run_scenario_supervised({scenario!r}, {out!r}, figures=True)
-print(json.dumps({{"pid": os.getpid(), "error": None if outcome.error is None else str(outcome.error)}}))
+try:
+    outcome = run_scenario_supervised({scenario!r}, {out!r}, figures=True, timeout={timeout!r})
+    error = None if outcome.error is None else str(outcome.error)
+except CorpetError as exc:
+    error = "raised: " + str(exc)
+print(json.dumps({{"pid": os.getpid(), "error": error}}))
 """
+
+
+def _supervised(
+    tmp_path: Path, path: Path, out: Path, timeout: float | None = None
+) -> tuple[dict, list[str]]:
+    """run_scenario_supervised(figures=True) in a process of its own (the test process may
+    have threads of earlier tests, dask's): its pid and error, and the calls of
+    figures.prepare and figures.render_all ("name pid thread")."""
+    log = tmp_path / f"calls-{out.name}.txt"
+    code = _SUPERVISED.format(
+        tests=str(ROOT / "tests"), log=str(log), scenario=str(path), out=str(out), timeout=timeout
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True)
+    calls = log.read_text().split("\n")[:-1] if log.exists() else []
+    return json.loads(done.stdout.strip().splitlines()[-1]), calls
+
+
+STEMS = {"observer", "events", "outputs", "transmissions", "inter_event", "cumulative_transmissions"}
 
 
 def test_the_supervisor_renders_the_figures_and_prepares_matplotlib_while_the_child_simulates(fmus, tmp_path):
     """`corpet run` (a process with one thread): the child only simulates; the parent
     imports matplotlib in a thread meanwhile and renders the figures once the folder is
-    written — the files one process renders from that folder. In a process of its own,
-    since the test process may have threads of earlier tests (dask's)."""
+    written — the files one process renders from that folder."""
     import shutil
 
     from corpet_cosim.report import figures
 
-    log, out = tmp_path / "calls.txt", tmp_path / "run"
-    code = _SUPERVISED.format(
-        tests=str(ROOT / "tests"), log=str(log), scenario=str(scenario(tmp_path, 0)), out=str(out)
-    )
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True)
-    result = json.loads(done.stdout.strip().splitlines()[-1])
+    out = tmp_path / "run"
+    result, calls = _supervised(tmp_path, scenario(tmp_path, 0), out)
     assert result["error"] is None
-    assert log.read_text().split("\n")[:-1] == [
+    assert calls == [
         f"prepare {result['pid']} corpet-while-waiting",
         f"render_all {result['pid']} MainThread",
     ]
-    stems = {"observer", "events", "outputs", "transmissions", "inter_event", "cumulative_transmissions"}
-    assert {p.name for p in (out / "figures").iterdir()} == {f"{s}.png" for s in stems}
+    assert {p.name for p in (out / "figures").iterdir()} == {f"{s}.png" for s in STEMS}
     files = {p.name: p.read_bytes() for p in (out / "figures").iterdir()}
     again = tmp_path / "again"
     shutil.copytree(out, again)
     shutil.rmtree(again / "figures")
     figures.render_all(again, json.loads((out / "report.json").read_text()), parallel=False)
     assert files == {p.name: p.read_bytes() for p in (again / "figures").iterdir()}
+
+
+def test_a_failed_run_and_a_timed_out_run_keep_their_figures(fmus, tmp_path):
+    """A SimulationError (an FMU error status) and a --timeout the child obeys both leave a
+    complete folder, figures included, drawn by the supervising process."""
+    failed = tmp_path / "failed"
+    result, calls = _supervised(tmp_path, scenario(tmp_path, 2), failed)
+    assert "fmi2DoStep returned error" in result["error"]
+    assert json.loads((failed / "report.json").read_text())["complete"] is False
+    assert calls[-1] == f"render_all {result['pid']} MainThread"
+    assert {p.name for p in (failed / "figures").iterdir()} == {f"{s}.png" for s in STEMS}
+    timed = tmp_path / "timed"
+    result, calls = _supervised(tmp_path, scenario(tmp_path, 0, stop=60.0), timed, timeout=1.0)
+    report = json.loads((timed / "report.json").read_text())
+    assert "time limit of 1 s" in result["error"] and report["error"] == result["error"]
+    assert report["simulated_time"] < 60.0
+    assert calls[-1] == f"render_all {result['pid']} MainThread"
+    assert (timed / "figures" / "outputs.png").is_file()
+
+
+def test_bad_input_does_not_wait_for_matplotlib(fmus, tmp_path):
+    """matplotlib is prepared only once the child has built its simulation: a scenario that
+    fails to load neither prepares nor draws anything."""
+    sc = yaml.safe_load(scenario(tmp_path, 0).read_text())
+    sc["followers"]["agents"]["f3"]["plant"]["fmu"] = str(tmp_path / "missing.fmu")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump(sc))
+    result, calls = _supervised(tmp_path, bad, tmp_path / "run")
+    assert result["error"].startswith("raised: ") and "missing.fmu" in result["error"]
+    assert calls == []
+
+
+_SLOW_FIGURES = """
+import sys, time
+from matplotlib.figure import Figure
+original = Figure.savefig
+
+def slow(self, *args, **kwargs):  # a second per figure: the drawing outlasts the signal
+    time.sleep(1.0)
+    original(self, *args, **kwargs)
+
+Figure.savefig = slow
+from corpet_cosim.cli import main
+sys.exit(main(["run", {scenario!r}, "--out", {out!r}, "--quiet"]))
+"""
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_while_the_supervisor_draws_stops_the_drawing(fmus, tmp_path, signum):
+    """The child has finished and written the folder; one SIGTERM or SIGINT to `corpet` while
+    the parent draws stops it at once with exit 130 (the ordinary interrupt, which waits for
+    the next control instant, would have nothing left to stop), the figure child included."""
+    out = tmp_path / "run"
+    code = _SLOW_FIGURES.format(scenario=str(scenario(tmp_path, 0)), out=str(out))
+    proc = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not (out / "report.json").exists() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    time.sleep(0.3)  # the parent has started drawing (≥ 1 s a figure)
+    sent = time.monotonic()
+    proc.send_signal(signum)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130, err
+    assert time.monotonic() - sent < 1.5
+    assert "interrupted" in err
+    assert json.loads((out / "report.json").read_text())["complete"] is True
+    assert len(list((out / "figures").glob("*.png"))) < len(STEMS)
 
 
 def test_with_another_thread_running_the_child_renders_the_figures(fmus, tmp_path, monkeypatch):
@@ -302,18 +386,3 @@ def test_with_another_thread_running_the_child_renders_the_figures(fmus, tmp_pat
     name, pid, thread = call.split(" ")
     assert (name, thread) == ("render_all", "MainThread") and int(pid) != os.getpid()
     assert (tmp_path / "run" / "figures" / "outputs.png").is_file()
-
-
-def test_a_failed_run_and_a_timed_out_run_keep_their_figures(fmus, tmp_path):
-    """A SimulationError (an FMU error status) and a --timeout the child obeys both leave a
-    complete folder, figures included, rendered by the supervising process."""
-    failed = tmp_path / "failed"
-    assert main(["run", str(scenario(tmp_path, 2)), "--out", str(failed), "--quiet"]) == 1
-    assert json.loads((failed / "report.json").read_text())["complete"] is False
-    assert (failed / "figures" / "outputs.png").is_file()
-    timed = tmp_path / "timed"
-    long_run = scenario(tmp_path, 0, stop=60.0)
-    assert main(["run", str(long_run), "--out", str(timed), "--quiet", "--timeout", "1"]) == 1
-    report = json.loads((timed / "report.json").read_text())
-    assert "time limit of 1 s" in report["error"] and report["simulated_time"] < 60.0
-    assert (timed / "figures" / "outputs.png").is_file()

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import os
 import re
+import signal
 import threading
 from collections import defaultdict
 from collections.abc import Callable
@@ -384,59 +386,79 @@ def _run_jobs(jobs: list[Callable[[], None]], parallel: bool, written: list[Path
 
     In parallel, this process and a forked child take the jobs one at a time from a
     queue — a pipe holding one byte per job, in :data:`JOB_ORDER`: a one-byte read from a
-    pipe takes exactly one byte, whoever reads — until it is empty. The child sends the
-    files of each job it finished as JSON; a job the child took and did not finish (it
-    failed or died) is rendered here."""
+    pipe takes exactly one byte, whoever reads — until it is empty. The child sends a line
+    of JSON for each job it finished (its number and files); a job it took and did not
+    finish (it failed or died) is drawn here. If this process fails, the child is killed."""
     done: dict[int, list[Path]] = {}
     order = [k for k in JOB_ORDER if k < len(jobs)] + [k for k in range(len(jobs)) if k not in JOB_ORDER]
 
-    def work(take: Callable[[], int | None]) -> None:
+    def work(take: Callable[[], int | None], report: Callable[[int], None] | None = None) -> None:
         while (k := take()) is not None:
             start = len(written)
             jobs[k]()
             done[k] = written[start:]
+            if report is not None:
+                report(k)
+
+    def in_order() -> list[Path]:
+        left = iter([k for k in order if k not in done])
+        work(lambda: next(left, None))
+        return [path for k in range(len(jobs)) for path in done[k]]
 
     if not parallel:
-        pending = iter(order)
-        work(lambda: next(pending, None))
-        return [path for k in range(len(jobs)) for path in done[k]]
+        return in_order()
     queue_r, queue_w = os.pipe()
     os.write(queue_w, bytes(order))
     os.close(queue_w)  # an empty queue reads as the end of the file
+    try:
+        reader, writer = os.pipe()
+        try:
+            pid = os.fork()
+        except OSError:
+            os.close(reader)
+            os.close(writer)
+            raise
+    except OSError:  # no second process: every figure here
+        os.close(queue_r)
+        return in_order()
 
     def take() -> int | None:
         byte = os.read(queue_r, 1)
         return byte[0] if byte else None
 
-    reader, writer = os.pipe()
-    pid = os.fork()
-    if pid == 0:  # the child: jobs from the queue, then the files of each, as JSON, and out
+    if pid == 0:  # the child: jobs from the queue, a line for each finished one, and out
         code = 1
         try:
             os.close(reader)
-            work(take)
-            with os.fdopen(writer, "w") as fh:
-                json.dump({str(k): [str(p) for p in v] for k, v in done.items()}, fh)
+
+            def report(k: int) -> None:
+                line = json.dumps([k, [str(p) for p in done[k]]]) + "\n"
+                os.write(writer, line.encode())  # one write: a line shorter than PIPE_BUF is whole
+
+            work(take, report)
             code = 0
         finally:
             os._exit(code)
     os.close(writer)
+    text = ""
     try:
         work(take)
-    finally:  # the child is waited for even if a job failed here
+    except BaseException:  # e.g. a signal stopping the drawing: the child stops too
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGKILL)
+        raise
+    finally:
         os.close(queue_r)
-        with os.fdopen(reader) as fh:
-            text = fh.read()
-        _, status = os.waitpid(pid, 0)
-    try:
-        sent = json.loads(text) if status == 0 else {}
-    except json.JSONDecodeError:
-        sent = {}
-    for key, paths in sent.items():
-        done[int(key)] = [Path(p) for p in paths]
-    left = iter([k for k in order if k not in done])  # the child's, if it failed
-    work(lambda: next(left, None))
-    return [path for k in range(len(jobs)) for path in done[k]]
+        try:
+            with os.fdopen(reader) as fh:
+                text = fh.read()
+        finally:
+            os.waitpid(pid, 0)
+    for line in text.splitlines():
+        with contextlib.suppress(ValueError):  # a line cut off when the child died
+            k, paths = json.loads(line)
+            done[int(k)] = [Path(p) for p in paths]
+    return in_order()  # what the child took and did not finish, then every file
 
 
 # ---------------------------------------------------- figures of the triggering rules
