@@ -182,22 +182,30 @@ def test_a_failing_figure_child_leaves_its_figures_to_the_parent(tmp_path, monke
     assert names == _rendered(run, parallel=False)[0]
 
 
-def test_two_processes_take_the_figures_from_one_queue_each_exactly_once(tmp_path, monkeypatch):
-    """Both processes render (the queue is shared), and no figure is rendered twice."""
+def _saves_by_process(tmp_path, monkeypatch, before=None):
+    """Render in two processes with Figure.savefig logging "pid file" after each save
+    (``before()`` first, in whichever process saves); the names, files and log lines."""
     import os
 
     log = tmp_path / "saved.txt"
     original = Figure.savefig
 
     def logged(self: Any, path: Any, *args: Any, **kwargs: Any) -> None:
+        if before is not None:
+            before()
         original(self, path, *args, **kwargs)
         with log.open("a") as fh:
             fh.write(f"{os.getpid()} {Path(path).name}\n")
 
     monkeypatch.setattr(Figure, "savefig", logged)
     run = _folder(tmp_path, ["f1", "f2", "f3", "f10"], "petm", EVENTS)
-    names, _ = _rendered(run, parallel=True)
-    lines = [line.split(" ") for line in log.read_text().splitlines()]
+    names, files = _rendered(run, parallel=True)
+    return names, files, [line.split(" ") for line in log.read_text().splitlines()]
+
+
+def test_two_processes_take_the_figures_from_one_queue_each_exactly_once(tmp_path, monkeypatch):
+    """Both processes render (the queue is shared), and no figure is rendered twice."""
+    names, _, lines = _saves_by_process(tmp_path, monkeypatch)
     assert sorted(name for _, name in lines) == sorted(names)
     assert len({pid for pid, _ in lines}) == 2
 
@@ -208,23 +216,15 @@ def test_a_child_failing_after_a_figure_keeps_it_and_leaves_only_the_rest(tmp_pa
     import os
 
     parent = os.getpid()
-    log = tmp_path / "saved.txt"
-    original = Figure.savefig
-    saved_here: list[int] = []
+    saved_in_child: list[int] = []
 
-    def second_fails(self: Any, path: Any, *args: Any, **kwargs: Any) -> None:
+    def second_fails() -> None:
         if os.getpid() != parent:
-            if saved_here:
+            if saved_in_child:
                 raise RuntimeError("the child fails on its second figure")
-            saved_here.append(1)
-        original(self, path, *args, **kwargs)
-        with log.open("a") as fh:
-            fh.write(f"{os.getpid()} {Path(path).name}\n")
+            saved_in_child.append(1)
 
-    monkeypatch.setattr(Figure, "savefig", second_fails)
-    run = _folder(tmp_path, ["f1", "f2", "f3", "f10"], "petm", EVENTS)
-    names, files = _rendered(run, parallel=True)
-    lines = [line.split(" ") for line in log.read_text().splitlines()]
+    names, files, lines = _saves_by_process(tmp_path, monkeypatch, second_fails)
     assert sorted(name for _, name in lines) == sorted(names)  # each figure drawn once
     assert [pid for pid, _ in lines].count(str(parent)) == len(names) - 1  # the child's one is kept
     assert all(files.values())
