@@ -259,9 +259,10 @@ def _event_figures(
 
 def prepare() -> None:
     """Do, before there is anything to draw, what the first figure of a process would do
-    first: import matplotlib (≈ 0.4 s) and load the fonts. ``corpet run`` calls it in a thread of the
-    supervising process while the child simulates (``corpet_cosim/isolation.py``), so the
-    figures start at once when the run ends. Draws nothing to any file."""
+    first: import matplotlib (≈ 0.4 s) and load the fonts. ``corpet run`` calls it in a
+    thread of the supervising process once the child has built its simulation
+    (``corpet_cosim/isolation.py``), so the figures start at once when the run ends.
+    Draws nothing to any file."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -283,9 +284,10 @@ def render_all(run_dir: Path, report: dict[str, Any], *, parallel: bool | None =
     """Render every figure of a run folder into ``figures/``; return the files written.
 
     The figures are independent, so where ``os.fork`` exists and the process has a single
-    thread (``parallel=None``), a forked child renders about half of them while this
-    process renders the rest (the same files, byte for byte; ``parallel=False`` renders
-    all here). If the child fails, its figures are rendered here."""
+    thread (``parallel=None``), this process and a forked child take them one at a time
+    from a queue (:func:`_run_jobs`; the same files, byte for byte; ``parallel=False``
+    renders all here). A figure the child does not finish is rendered here
+    (docs/run-folder.md, "Figures")."""
     import matplotlib
 
     matplotlib.use("Agg")
