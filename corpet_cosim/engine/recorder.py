@@ -59,19 +59,25 @@ class FrameLog:
         self._seconds = seconds
         self._encoding = encoding
         self._tick = tick
-        self._last: tuple[Any, bytes] = (None, b"")
+        #: the last message seen: (it, its bytes in hex, each frame's first byte, its channel's
+        #: kind, sender and receiver, its send time in s)
+        self._last: tuple[Any, ...] = (None,)
 
     def __call__(self, p: Any, start: int, index: int, outcome: str) -> None:
         msg = p.msg
-        if self._last[0] is not msg:
-            self._last = (msg, encode(msg.payload, self._encoding, self._tick, msg.nbytes))
-        first = sum(p.frames[:index])
-        data = self._last[1][first : first + p.frames[index]]
-        ch = msg.channel
-        seconds = self._seconds
+        last = self._last
+        if last[0] is not msg:
+            hexed = encode(msg.payload, self._encoding, self._tick, msg.nbytes).hex().upper()
+            firsts = [0]
+            for size in p.frames:
+                firsts.append(firsts[-1] + size)
+            ch = msg.channel
+            last = self._last = (msg, hexed, firsts, ch.kind, ch.sender, ch.receiver, self._seconds(msg.tick))
+        _, hexed, firsts, kind, sender, receiver, sent = last
+        data = hexed[2 * firsts[index] : 2 * firsts[index + 1]]  # two hex digits per byte
         self._sink((
-            seconds(start), p.priority, ch.kind, ch.sender, ch.receiver, seconds(msg.tick),
-            index, len(p.frames), p.frames[index], data.hex().upper(), outcome,
+            self._seconds(start), p.priority, kind, sender, receiver, sent,
+            index, len(p.frames), p.frames[index], data, outcome,
         ))  # fmt: skip
 
 

@@ -678,6 +678,7 @@ class Simulation:
             return
         self.finished = True
         if self.medium is not None:  # messages still wholly queued: "queued", not "in_flight"
+            self.medium.settle(min(self.stop_ticks, self.tb.ticks(self.simulated_time)))
             self.medium.mark_queued()
         if isinstance(self.medium, CanBus):
             self.medium.flush_frames()

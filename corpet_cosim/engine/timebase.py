@@ -21,10 +21,11 @@ class Phase(IntEnum):
     """Order of simultaneous events (SimPy priority; lower runs first)."""
 
     SAMPLE = 1  # sampling instants: the sender evaluates its trigger and transmits
-    DELIVER = 2  # zero-latency deliveries reach the receivers
-    CONTROL = 3  # controllers read their plant output and compute U_i(t)
-    PLANT = 4  # delayed inputs are released to the plant FMUs
-    RECORD = 5  # signals are recorded
+    DELIVER = 2  # deliveries reach the receivers; the shared media decide (frame ends, arbitration)
+    CPU = 3  # the computing nodes' wake-ups: their jobs' completions (docs/nodes.md)
+    CONTROL = 4  # controllers read their plant output and compute U_i(t)
+    PLANT = 5  # delayed inputs are released to the plant FMUs
+    RECORD = 6  # signals are recorded
 
 
 class TimeBase:
@@ -55,6 +56,10 @@ class TimeBase:
         return range(self.ticks(phase), self.ticks(stop), p)
 
 
+#: each phase's SimPy priority (a plain int: the heap compares it at every event)
+_PRIORITY = {phase: EventPriority(int(phase)) for phase in Phase}
+
+
 class PhasedTimeout(Event):
     """A timeout that fires in a given phase (SimPy priority) of its instant."""
 
@@ -63,7 +68,7 @@ class PhasedTimeout(Event):
         self.callbacks: list[Any] = []
         self._value = None
         self._ok = True
-        env.schedule(self, EventPriority(int(phase)), delay)
+        env.schedule(self, _PRIORITY[phase], delay)
 
 
 class Scheduler:
@@ -82,10 +87,17 @@ class Scheduler:
     def call_at(self, tick: int, phase: Phase, callback: Callable[[], None]) -> None:
         """Run ``callback`` at ``tick`` in ``phase``, unless that is at or after the stop."""
         if tick < self.stop_ticks:
-            self.at(tick, phase).callbacks.append(lambda _event: callback())
+            self.count += 1
+            event = PhasedTimeout(self.env, tick - int(self.env.now), phase)
+            event.callbacks.append(lambda _event: callback())
 
     def deliver_at(self, tick: int, callback: Callable[[], None]) -> None:
-        self.call_at(tick, Phase.DELIVER, callback)
+        """:meth:`call_at` in the DELIVER phase (the media's and links' hot path, inlined)."""
+        if tick < self.stop_ticks:
+            self.count += 1
+            PhasedTimeout(self.env, tick - int(self.env.now), Phase.DELIVER).callbacks.append(
+                lambda _event: callback()
+            )
 
     def ticks(self, seconds: float) -> int:
         return self.tb.ticks(seconds)

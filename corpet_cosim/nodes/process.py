@@ -1,14 +1,14 @@
 """A computing node on the engine's event queue: its CPU (``nodes/cpu.py``), its periodic
 tasks' releases, its jobs' completions, and its block of ``report.json`` (docs/nodes.md).
 
-Every CPU event is a DELIVER-phase event of its tick (``engine/timebase.py``): after the
-sampling instants of that tick (a sensor samples and its rule decides in the SAMPLE phase),
-beside the deliveries (a delivered sample releases its controller's job at once, in the
-delivery's own callback), before the CONTROL, PLANT and RECORD phases. A job's output is
-thus applied in the DELIVER phase of its completion tick, exactly where an actuator message
-of the same latency would be delivered. Within a tick the CPU's events run in the order
-they were scheduled; the CPU itself completes a job at its exact tick whichever event of
-that tick comes first, so the schedule does not depend on that order.
+Every CPU wake-up is an event of the CPU phase of its tick (``engine/timebase.py``): after
+the sampling instants of that tick (a sensor samples and its rule decides in the SAMPLE
+phase) and after the DELIVER phase (deliveries, and the shared medium's frame ends and
+arbitration: a job's actuator message never races the bus's decision at that tick), before
+the CONTROL, PLANT and RECORD phases. A delivered sample releases its controller's job at
+once, in the delivery's own callback. Within a tick the CPU's events run in the order they
+were scheduled; the CPU itself completes a job at its exact tick whichever event of that
+tick comes first, so the schedule does not depend on that order (docs/nodes.md).
 
 Periodic releases are at ``phase + k·period`` on the node's clock (``network.clocks.NODE``,
 ``network/clock.py``: the true tick nearest to each local instant), or on true time.
@@ -239,7 +239,7 @@ class NodeRuntime:
             tick = self._deadlines[0][0]
         if tick != self._armed and tick < self.schedule.stop_ticks:
             self._armed = tick
-            self.schedule.at(tick, Phase.DELIVER).callbacks.append(self._wake)
+            self.schedule.at(tick, Phase.CPU).callbacks.append(self._wake)
 
     def _wake(self, event: Any) -> None:
         tick = int(event.env.now)

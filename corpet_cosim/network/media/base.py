@@ -52,7 +52,7 @@ QUEUED = "queued"
 UTILIZATION_BINS = 200
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, slots=True)
 class Pending:
     """A message in a node's transmit queue."""
 
@@ -63,6 +63,8 @@ class Pending:
     priority: int
     seq: int
     frames: list[int]  # data bytes of each frame
+    durations: list[int]  # ticks of each frame on the medium (SharedMedium.frame_ticks)
+    airtime: int  # their sum: the airtime the message offers
     received: int = 0  # frames received intact so far
     started: bool = False  # a frame of it went on the medium: it can no longer be evicted
     retries: int = 0  # retransmissions of the current frame (csma)
@@ -123,15 +125,19 @@ class Port:
         self.latency = impairments.latency
         self.jitter = impairments.jitter
         self._rng = rng
-        self._frames: dict[int, list[int]] = {}
+        #: message size → (data bytes of each frame, ticks of each frame, their sum)
+        self._frames: dict[int, tuple[list[int], list[int], int]] = {}
 
     def send(self, msg: Any, on_delivery: Delivery, on_drop: Drop) -> None:
-        frames = self._frames.get(msg.nbytes)
-        if frames is None:
-            frames = self._frames[msg.nbytes] = self.medium.frame_sizes(msg.nbytes)
         medium = self.medium
+        shape = self._frames.get(msg.nbytes)
+        if shape is None:
+            frames = medium.frame_sizes(msg.nbytes)
+            durations = [medium.frame_ticks(s) for s in frames]
+            shape = self._frames[msg.nbytes] = (frames, durations, sum(durations))
         medium.seq += 1
-        medium.offer(Pending(msg, on_delivery, on_drop, self, self.priority, medium.seq, frames), msg.tick)
+        pending = Pending(msg, on_delivery, on_drop, self, self.priority, medium.seq, *shape)
+        medium.offer(pending, msg.tick)
 
     def corrupted(self) -> bool:
         """Whether a frame of this channel is hit by bit errors (drawn per frame)."""
@@ -156,6 +162,7 @@ class SharedMedium:
         self.stop_ticks = stop_ticks
         self.bitrate = float(cfg.resolved_bitrate)
         self.nodes: dict[str, Node] = {}
+        self.ports: list[Port] = []  # every channel's port (and every traffic source's), in order
         self.seq = 0
         self.frames = 0
         self.collisions = 0
@@ -165,7 +172,8 @@ class SharedMedium:
         self.busy_ticks = 0
         self._covered = 0  # busy time is the union of transmissions, counted up to here
         self.bin_ticks = max(1, math.ceil(stop_ticks / UTILIZATION_BINS))
-        self.bins = np.zeros(math.ceil(stop_ticks / self.bin_ticks) if stop_ticks else 0)
+        #: busy ticks per bin (ints: exact sums; the report divides by the bin)
+        self.bins = [0] * (math.ceil(stop_ticks / self.bin_ticks) if stop_ticks else 0)
         self._frame_ticks: dict[int, int] = {}
         #: (start, end, channel stats) of every frame that meets ``trace_window`` (ticks),
         #: kept for the schedule figure when the run records a schedule (docs/nodes.md)
@@ -186,7 +194,9 @@ class SharedMedium:
     def port(self, node: str, priority: int, impairments: Impairments, seed: int, index: int) -> Port:
         """The link of one channel sent by ``node`` (random stream ``[seed, index]``, as the
         ideal medium's links)."""
-        return Port(self, self.node(node), priority, impairments, np.random.default_rng([seed, index]))
+        port = Port(self, self.node(node), priority, impairments, np.random.default_rng([seed, index]))
+        self.ports.append(port)
+        return port
 
     # --------------------------------------------------------- what differs
     def frame_sizes(self, nbytes: int) -> list[int]:
@@ -215,7 +225,7 @@ class SharedMedium:
     def offer(self, p: Pending, tick: int) -> None:
         """A message enters its node's queue (or is refused)."""
         node = p.port.node
-        offered = sum(self.frame_ticks(s) for s in p.frames)
+        offered = p.airtime
         self.offered_ticks += offered
         node.offered_ticks += offered
         cfg = self.cfg
@@ -248,16 +258,20 @@ class SharedMedium:
 
     def occupy(self, start: int, end: int) -> None:
         """The medium carries a signal in [start, end) (overlaps counted once)."""
-        lo = max(start, self._covered)
-        hi = min(end, self.stop_ticks)
-        self._covered = max(self._covered, end)
+        covered = self._covered
+        lo = start if start > covered else covered
+        if end > covered:
+            self._covered = end
+        hi = end if end < self.stop_ticks else self.stop_ticks
         if hi <= lo:
             return
         self.busy_ticks += hi - lo
-        b = lo // self.bin_ticks
+        width = self.bin_ticks
+        b = lo // width
+        bins = self.bins
         while lo < hi:
-            edge = min(hi, (b + 1) * self.bin_ticks)
-            self.bins[b] += edge - lo
+            edge = min((b + 1) * width, hi)
+            bins[b] += edge - lo
             lo = edge
             b += 1
 
@@ -286,10 +300,16 @@ class SharedMedium:
     def lost(self, p: Pending, tick: int) -> None:
         self.drop(p, LOSS, tick)
 
+    def settle(self, end: int) -> None:
+        """Bring what the medium decides without events up to the span [0, end) (ticks),
+        before a report: nothing, unless a subclass drives messages itself (CAN's leading
+        traffic)."""
+
     # -------------------------------------------------------------- report
     def report(self, simulated: float) -> dict[str, Any]:
         """``network.medium`` of report.json over the simulated span (s)."""
         span = max(1, min(self.stop_ticks, round(simulated / self.tick)))
+        self.settle(span)
         for node in self.nodes.values():
             node._account(span)
         offered = self.offered_load(span)

@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from corpet_cosim.engine.timebase import Phase
 from corpet_cosim.network.media.base import Node, Pending, SharedMedium
 
 #: stuffable overhead bits of a classic frame with an 11-bit identifier
@@ -86,7 +87,11 @@ def encode(payload: Any, encoding: str, tick: float, nbytes: int) -> bytes:
     if hasattr(payload, "phi"):
         raw = struct.pack(fmt, payload.phi)
     elif hasattr(payload, "values"):  # a loop's or an agent's vector (network/structure_channels.py)
-        raw = np.asarray(payload.values, dtype=float).astype(fmt).tobytes()
+        values = payload.values
+        if encoding == "float64":  # struct's bytes are numpy's: IEEE doubles, little-endian
+            raw = struct.pack(f"<{len(values)}d", *values)
+        else:  # float32 through numpy: a value beyond its range is inf (struct would refuse it)
+            raw = np.asarray(values, dtype=float).astype(fmt).tobytes()
     else:
         stamp = payload.t_bar if encoding == "float64" else round(payload.t_bar / tick) % 2**32
         values = np.concatenate((np.ravel(payload.S_hat), np.ravel(payload.v_hat)))
@@ -100,6 +105,10 @@ FrameSink = Callable[[Pending, int, int, str], None]
 
 
 class CanBus(SharedMedium):
+    """The bus; see the module docstring. It may also *lead* one interfering traffic source
+    (``nodes/traffic.py``, :meth:`adopt`): a source whose every frame wins the arbitration
+    it takes part in is driven by the bus itself, without an event per message or frame."""
+
     kind = "can"
 
     def __init__(self, *args: object, **kw: object) -> None:
@@ -110,6 +119,13 @@ class CanBus(SharedMedium):
         #: told of every frame once its fate is known (frames.csv); None: nothing recorded
         self.on_frame: FrameSink | None = None
         self._on_bus: tuple[Pending, int] | None = None
+        #: the leading traffic source (:meth:`adopt`), the end of its frame on the bus (None:
+        #: none), the tick of the idle bus's wake-up at its next arrival, and whether its
+        #: arrivals are being taken into its queue
+        self._lead: Any = None
+        self._lead_end: int | None = None
+        self._lead_wake: int | None = None
+        self._admitting = False
 
     def frame_sizes(self, nbytes: int) -> list[int]:
         return frame_sizes(nbytes)
@@ -118,7 +134,7 @@ class CanBus(SharedMedium):
         return frame_bits(data_bytes, stuffing=self._stuffing)
 
     def wake(self, node: Node, tick: int) -> None:
-        if self._busy or self._arbitration_due:
+        if self._busy or self._arbitration_due or self._admitting:
             return  # arbitrated when the frame on the bus ends, or later in this instant
         self._arbitration_due = True
         self.schedule.deliver_at(tick, lambda: self._arbitrate(tick))
@@ -127,24 +143,36 @@ class CanBus(SharedMedium):
         self._arbitration_due = False
         if self._busy:  # a message queued while a frame ended (a loop's actuator, sent from a
             return  # delivery) was already arbitrated by that frame's end: one frame at a time
+        if self._lead is not None:
+            self._admit(tick)
         best: Pending | None = None
         for node in self.nodes.values():
             items = node.items  # node.head(), inlined: once per node and frame
             if items:
-                p = items[0]
-                if best is None or (p.priority, p.seq) < (best.priority, best.seq):
+                p = items[0]  # the lowest (priority, seq) wins, compared without tuples
+                if (
+                    best is None
+                    or p.priority < best.priority
+                    or (p.priority == best.priority and p.seq < best.seq)
+                ):
                     best = p
         if best is None:
+            self._arm_lead()
             return
         self._busy = True
         p = best
-        end = self.start_frame(p, tick, self.frame_ticks(p.frames[p.received]))
+        if self._lead is not None and p.port is self._lead.port:
+            self._lead_frame(p, tick)
+            self._lead_run()
+            return
+        end = self.start_frame(p, tick, p.durations[p.received])
         self._on_bus = (p, tick)
         self.schedule.deliver_at(end, lambda: self._frame_end(p, end))
 
     def _frame_end(self, p: Pending, tick: int) -> None:
         self._busy = False
-        corrupted = p.port.corrupted()
+        port = p.port
+        corrupted = port.loss > 0.0 and port.corrupted()
         if self.on_frame is not None and self._on_bus is not None:
             self.on_frame(p, self._on_bus[1], p.received, "corrupted" if corrupted else "received")
         self._on_bus = None
@@ -160,3 +188,102 @@ class CanBus(SharedMedium):
             p, start = self._on_bus
             self.on_frame(p, start, p.received, "in_flight")
         self._on_bus = None
+
+    # ------------------------------------------------------- leading traffic
+    # A source whose port has a priority above every other port's, sends from a node of its
+    # own, and has no loss, latency or jitter, wins every arbitration it takes part in: from
+    # the instant one of its frames wins until its queue is empty, its frames follow each
+    # other back to back whatever else is offered, and none of them is seen by anything but
+    # the report and frames.csv. The bus then takes its arrivals into the queue when it next
+    # decides (arrivals at a tick before the bus's decision at that tick, as SAMPLE-phase
+    # offers would be) and plays its frames when the run of them ends (one event at the end
+    # of the queue's last frame; arrivals meanwhile extend the run) or when the run is
+    # reported. Only the idle bus needs an event at the next arrival (SAMPLE phase, as the
+    # offer's own). Every frame, queue statistic, frames.csv row and count is the one an
+    # event per arrival and frame gives (tests/test_nodes_traffic.py); the bus's other
+    # decisions are taken at the same instants, in the same phase.
+
+    def adopt(self, source: Any) -> bool:
+        """Lead ``source`` (its ``port``, ``next_tick`` and ``offer_next()``) if it qualifies
+        (see above) and no other source is led; False: its arrivals stay events."""
+        port = source.port
+        if self._lead is not None or port.loss > 0.0 or port.latency > 0.0 or port.jitter > 0.0:
+            return False
+        for other in self.ports:
+            if other is not port and (other.node is port.node or other.priority <= port.priority):
+                return False
+        self._lead = source
+        self._arm_lead()
+        return True
+
+    def _admit(self, limit: int) -> None:
+        """The leading source's arrivals at ticks ≤ ``limit`` enter its queue, in order."""
+        lead = self._lead
+        self._admitting = True
+        while lead.next_tick is not None and lead.next_tick <= limit:
+            lead.offer_next()
+        self._admitting = False
+
+    def _arm_lead(self) -> None:
+        """The bus is idle: wake it at the leading source's next arrival."""
+        lead = self._lead
+        if lead is None or lead.next_tick is None or lead.next_tick == self._lead_wake:
+            return
+        tick = self._lead_wake = lead.next_tick
+        self.schedule.call_at(tick, Phase.SAMPLE, lambda: self._lead_arrival(tick))
+
+    def _lead_arrival(self, tick: int) -> None:
+        if self._lead_wake == tick:
+            self._lead_wake = None
+        if self._busy or self._arbitration_due:
+            return  # taken in when the bus next decides
+        self._admit(tick)
+        node = self._lead.port.node
+        if node.items:
+            self.wake(node, tick)
+
+    def _lead_frame(self, p: Pending, start: int) -> None:
+        self._lead_end = self.start_frame(p, start, p.durations[p.received])
+        self._on_bus = (p, start)
+
+    def _lead_run(self) -> None:
+        """An event at the end of the leading source's queued frames (the run's end, unless
+        arrivals meanwhile extend it)."""
+        assert self._lead_end is not None
+        node = self._lead.port.node
+        assert self._on_bus is not None
+        head = self._on_bus[0]  # its frame on the bus ends at _lead_end
+        end = self._lead_end
+        for q in node.items:
+            end += sum(q.durations[q.received + 1 :] if q is head else q.durations[q.received :])
+        self.schedule.deliver_at(end, lambda: self._lead_run_end(end))
+
+    def _play_lead(self, limit: int) -> None:
+        """The leading source's arrivals and frame ends up to ``limit``, in tick order (at one
+        tick an arrival first); each frame end starts its queue's next frame, if any."""
+        node = self._lead.port.node
+        while self._lead_end is not None and self._lead_end <= limit:
+            end = self._lead_end
+            self._admit(end)
+            p, start = self._on_bus  # type: ignore[misc]
+            if self.on_frame is not None:
+                self.on_frame(p, start, p.received, "received")
+            self._on_bus = None
+            self._lead_end = None
+            self.frame_received(p, end)
+            if node.items:
+                self._lead_frame(node.items[0], end)
+        self._admit(limit)
+
+    def _lead_run_end(self, tick: int) -> None:
+        self._play_lead(tick)
+        if self._lead_end is not None:  # arrivals during the run: it goes on
+            self._lead_run()
+            return
+        self._busy = False
+        self._arbitrate(tick)
+
+    def settle(self, end: int) -> None:
+        """Play the leading source's arrivals and frames before ``end`` (the report's span)."""
+        if self._lead is not None and end > 0:
+            self._play_lead(end - 1)

@@ -1,0 +1,121 @@
+"""Interfering traffic led by the CAN bus (``CanBus.adopt``, docs/nodes.md): the bus plays a
+top-priority source's arrivals and frames without an event per arrival and frame; every
+frame, frames.csv row, queue statistic, count and signal is the one the source gives with
+an event per arrival and per frame (the same run with adoption refused)."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import yaml
+
+import corpet_cosim as corpet
+from corpet_cosim.engine import simulation
+from corpet_cosim.network.media.can import CanBus
+
+SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "truetime_servo.yaml"
+
+
+def servo(stop: float, **overrides: Any) -> dict[str, Any]:
+    sc = yaml.safe_load(SCENARIO.read_text(encoding="utf-8"))
+    sc["loops"]["servo"]["plant"]["fmu"] = str(SCENARIO.parent / sc["loops"]["servo"]["plant"]["fmu"])
+    sc["time"]["stop"] = stop
+    for key, value in overrides.items():
+        node: Any = sc
+        *path, last = key.split(".")
+        for part in path:
+            node = node.setdefault(part, {})
+        node[last] = value
+    return sc
+
+
+def without_wall_time(report: dict[str, Any]) -> dict[str, Any]:
+    out = copy.deepcopy(report)
+    out.pop("wall_time_s", None)
+    return out
+
+
+def run(sc: dict[str, Any], monkeypatch: pytest.MonkeyPatch, *, lead: bool) -> tuple[Any, list[bool]]:
+    """The run, and for each CAN bus built whether it led a traffic source."""
+    led: list[bool] = []
+    original = simulation.Simulation.finish
+
+    def finish(self: Any) -> None:
+        if isinstance(self.medium, CanBus) and not self.finished:
+            led.append(self.medium._lead is not None)
+        original(self)
+
+    with monkeypatch.context() as m:
+        m.setattr(simulation.Simulation, "finish", finish)
+        if not lead:
+            m.setattr(CanBus, "adopt", lambda self, source: False)
+        res = corpet.simulate(copy.deepcopy(sc))
+    return res, led
+
+
+def assert_same(a: Any, b: Any) -> None:
+    assert without_wall_time(a.report) == without_wall_time(b.report)
+    assert a.frames == b.frames
+    assert a.signals.keys() == b.signals.keys()
+    for key in a.signals:
+        np.testing.assert_array_equal(a.signals[key], b.signals[key])
+    for key in a.events:
+        np.testing.assert_array_equal(a.events[key], b.events[key])
+
+
+CASES = {
+    # the scenario as shipped (Poisson, 30 % of the bus), stopped in the middle of a frame
+    "poisson 0.3": ({}, 0.7531),
+    # periodic arrivals that collide with the loop's messages, most of the bus
+    "periodic 0.6": ({"nodes.noise.traffic.arrivals": "periodic", "nodes.noise.traffic.share": 0.6}, 0.5),
+    # more than the bus carries: the queues fill up and drop (the oldest waiting message)
+    "overload, drop_oldest": (
+        {
+            "nodes.noise.traffic.share": 0.95,
+            "network.medium.queue_limit": 2,
+            "network.medium.queue_policy": "drop_oldest",
+        },
+        0.6,
+    ),
+    # state messages superseded by newer ones, one-byte frames
+    "replace_pending": (
+        {
+            "nodes.noise.traffic.share": 0.8,
+            "nodes.noise.traffic.bytes": 20,
+            "network.medium.replace_pending": True,
+        },
+        0.4,
+    ),
+    # loss on the network: the loop's frames are corrupted, the traffic's are not
+    "lossy loop frames": ({"network.loss": 0.2, "nodes.noise.traffic.share": 0.5}, 0.5),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_led_traffic_is_the_traffic_of_an_event_per_arrival_and_frame(
+    case: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    overrides, stop = CASES[case]
+    sc = servo(stop, **overrides)
+    led, led_flags = run(sc, monkeypatch, lead=True)
+    events, event_flags = run(sc, monkeypatch, lead=False)
+    assert led_flags == [True] and event_flags == [False]
+    traffic = led.report["nodes"]["noise"]["traffic"]
+    assert traffic["messages"] > 10 and traffic["delivered"] > 0  # the case has traffic to compare
+    assert_same(led, events)
+
+
+def test_the_bus_leads_only_a_source_nothing_can_tell_from_events(monkeypatch: pytest.MonkeyPatch) -> None:
+    # a priority below the loop's sensor (2): its frames lose arbitrations, it stays events
+    _, flags = run(servo(0.2, **{"nodes.noise.traffic.priority": 5}), monkeypatch, lead=True)
+    assert flags == [False]
+    # the controller's node (it also sends the actuator) interfering: one queue, stays events
+    sc = servo(0.2)
+    sc["nodes"]["ecu"]["traffic"] = sc["nodes"].pop("noise")["traffic"]
+    res, flags = run(sc, monkeypatch, lead=True)
+    assert flags == [False]
+    assert res.report["nodes"]["ecu"]["traffic"]["messages"] > 0
