@@ -59,26 +59,49 @@ class FrameLog:
         self._seconds = seconds
         self._encoding = encoding
         self._tick = tick
-        #: the last message seen: (it, its bytes in hex, each frame's first byte, its channel's
-        #: kind, sender and receiver, its send time in s)
+        #: the last message seen and the parts of its rows: (it, its channel's kind, sender
+        #: and receiver, its send time in s, the hex data of each of its frames)
         self._last: tuple[Any, ...] = (None,)
 
-    def __call__(self, p: Any, start: int, index: int, outcome: str) -> None:
+    def _message(self, p: Any) -> tuple[Any, ...]:
         msg = p.msg
         last = self._last
         if last[0] is not msg:
             hexed = encode(msg.payload, self._encoding, self._tick, msg.nbytes).hex().upper()
-            firsts = [0]
-            for size in p.frames:
-                firsts.append(firsts[-1] + size)
+            data = []
+            first = 0
+            for size in p.frames:  # two hex digits per byte
+                data.append(hexed[2 * first : 2 * (first + size)])
+                first += size
             ch = msg.channel
-            last = self._last = (msg, hexed, firsts, ch.kind, ch.sender, ch.receiver, self._seconds(msg.tick))
-        _, hexed, firsts, kind, sender, receiver, sent = last
-        data = hexed[2 * firsts[index] : 2 * firsts[index + 1]]  # two hex digits per byte
+            last = self._last = (msg, ch.kind, ch.sender, ch.receiver, self._seconds(msg.tick), data)
+        return last
+
+    def __call__(self, p: Any, start: int, index: int, outcome: str) -> None:
+        _, kind, sender, receiver, sent, data = self._message(p)
+        frames = p.frames
         self._sink((
             self._seconds(start), p.priority, kind, sender, receiver, sent,
-            index, len(p.frames), p.frames[index], data, outcome,
+            index, len(frames), frames[index], data[index], outcome,
         ))  # fmt: skip
+
+    def received(self, p: Any, start: int, index: int, count: int) -> None:
+        """``count`` frames of ``p`` from ``index`` on, back to back from ``start``, received
+        (what as many calls would log; handed to the sink's ``rows`` at once if it has one)."""
+        _, kind, sender, receiver, sent, data = self._message(p)
+        frames, durations, seconds = p.frames, p.durations, self._seconds
+        n, prio = len(frames), p.priority
+        rows = []
+        for k in range(index, index + count):
+            row = (seconds(start), prio, kind, sender, receiver, sent, k, n, frames[k], data[k], "received")
+            rows.append(row)
+            start += durations[k]
+        owner = getattr(self._sink, "__self__", None)  # a recorder's frame(): its frame_rows()
+        if owner is not None and hasattr(owner, "frame_rows"):
+            owner.frame_rows(rows)
+        else:
+            for row in rows:
+                self._sink(row)
 
 
 def frame_cells(values: Sequence[Any]) -> list[str]:
@@ -123,6 +146,11 @@ class CsvRecorder:
         if self._fr is not None:
             self._fr.writerow(frame_cells(values))
 
+    def frame_rows(self, rows: Sequence[Sequence[Any]]) -> None:
+        """Several frames in order (what as many :meth:`frame` calls write)."""
+        if self._fr is not None:
+            self._fr.writerows(frame_cells(values) for values in rows)
+
     def signal(self, row: list[float]) -> None:
         self._sig.writerow(signal_cells(row))
 
@@ -158,6 +186,9 @@ class ArrayRecorder:
 
     def frame(self, values: Sequence[Any]) -> None:
         self._frames.append(tuple(values))
+
+    def frame_rows(self, rows: Sequence[tuple[Any, ...]]) -> None:
+        self._frames.extend(rows)  # FrameLog's rows are tuples already
 
     def flush(self) -> None:
         """Nothing to flush: the rows are in memory."""

@@ -256,6 +256,24 @@ class SharedMedium:
         self.occupy(start, end)
         return end
 
+    def start_frames(self, p: Pending, start: int, first: int, count: int) -> int:
+        """Frames ``first`` .. ``first + count − 1`` of ``p`` go on the medium back to back
+        from ``start`` (what as many :meth:`start_frame` calls do); returns their end."""
+        durations = p.durations
+        end = start + sum(durations[first : first + count])
+        self.frames += count
+        if self.trace is not None:
+            lo, hi = self.trace_window
+            stats = p.msg.channel.stats
+            t = start
+            for k in range(first, first + count):
+                e = t + durations[k]
+                if t < hi and e > lo:
+                    self.trace.append((t, e, stats))
+                t = e
+        self.occupy(start, end)  # adjacent frames: one interval
+        return end
+
     def occupy(self, start: int, end: int) -> None:
         """The medium carries a signal in [start, end) (overlaps counted once)."""
         covered = self._covered

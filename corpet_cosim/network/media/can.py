@@ -29,7 +29,6 @@ from typing import Any
 
 import numpy as np
 
-from corpet_cosim.engine.timebase import Phase
 from corpet_cosim.network.media.base import Node, Pending, SharedMedium
 
 #: stuffable overhead bits of a classic frame with an 11-bit identifier
@@ -143,7 +142,8 @@ class CanBus(SharedMedium):
         self._arbitration_due = False
         if self._busy:  # a message queued while a frame ended (a loop's actuator, sent from a
             return  # delivery) was already arbitrated by that frame's end: one frame at a time
-        if self._lead is not None:
+        lead = self._lead
+        if lead is not None and lead.next_tick is not None and lead.next_tick <= tick:
             self._admit(tick)
         best: Pending | None = None
         for node in self.nodes.values():
@@ -198,10 +198,11 @@ class CanBus(SharedMedium):
     # decides (arrivals at a tick before the bus's decision at that tick, as SAMPLE-phase
     # offers would be) and plays its frames when the run of them ends (one event at the end
     # of the queue's last frame; arrivals meanwhile extend the run) or when the run is
-    # reported. Only the idle bus needs an event at the next arrival (SAMPLE phase, as the
-    # offer's own). Every frame, queue statistic, frames.csv row and count is the one an
-    # event per arrival and frame gives (tests/test_nodes_traffic.py); the bus's other
-    # decisions are taken at the same instants, in the same phase.
+    # reported. Only the idle bus needs an event at the next arrival: an arbitration in the
+    # DELIVER phase of that tick, as the offer's own would be (whatever else is offered at
+    # that tick, the source wins it). Every frame, queue statistic, frames.csv row and count
+    # is the one an event per arrival and frame gives (tests/test_nodes_traffic.py); the
+    # bus's other decisions are taken at the same instants, in the same phase.
 
     def adopt(self, source: Any) -> bool:
         """Lead ``source`` (its ``port``, ``next_tick`` and ``offer_next()``) if it qualifies
@@ -225,22 +226,19 @@ class CanBus(SharedMedium):
         self._admitting = False
 
     def _arm_lead(self) -> None:
-        """The bus is idle: wake it at the leading source's next arrival."""
+        """The bus is idle: an arbitration at the leading source's next arrival (DELIVER
+        phase, as the one its offer would call: whatever else is offered at that tick, the
+        source wins it)."""
         lead = self._lead
         if lead is None or lead.next_tick is None or lead.next_tick == self._lead_wake:
             return
         tick = self._lead_wake = lead.next_tick
-        self.schedule.call_at(tick, Phase.SAMPLE, lambda: self._lead_arrival(tick))
+        self.schedule.deliver_at(tick, lambda: self._lead_arrival(tick))
 
     def _lead_arrival(self, tick: int) -> None:
         if self._lead_wake == tick:
             self._lead_wake = None
-        if self._busy or self._arbitration_due:
-            return  # taken in when the bus next decides
-        self._admit(tick)
-        node = self._lead.port.node
-        if node.items:
-            self.wake(node, tick)
+        self._arbitrate(tick)  # (nothing if the bus is busy: the arrival waits for its end)
 
     def _lead_frame(self, p: Pending, start: int) -> None:
         self._lead_end = self.start_frame(p, start, p.durations[p.received])
@@ -260,20 +258,40 @@ class CanBus(SharedMedium):
 
     def _play_lead(self, limit: int) -> None:
         """The leading source's arrivals and frame ends up to ``limit``, in tick order (at one
-        tick an arrival first); each frame end starts its queue's next frame, if any."""
-        node = self._lead.port.node
+        tick an arrival first); each frame end starts its queue's next frame, if any. A
+        message whose last frame ends by ``limit`` is played at once: its node's queue
+        changes only at that end, so its arrivals are taken in first."""
+        lead = self._lead
+        items = lead.port.node.items
+        on_frame = self.on_frame
+        log_run = getattr(on_frame, "received", None)
         while self._lead_end is not None and self._lead_end <= limit:
-            end = self._lead_end
-            self._admit(end)
             p, start = self._on_bus  # type: ignore[misc]
-            if self.on_frame is not None:
-                self.on_frame(p, start, p.received, "received")
+            index = p.received  # the frame on the bus
+            rest = len(p.durations) - index - 1  # its frames after that one
+            end = self._lead_end
+            last = end + sum(p.durations[index + 1 :]) if rest else end
+            if last <= limit and (on_frame is None or log_run is not None):
+                if lead.next_tick is not None and lead.next_tick <= last:
+                    self._admit(last)
+                if log_run is not None:
+                    log_run(p, start, index, rest + 1)
+                if rest:
+                    self.start_frames(p, end, index + 1, rest)
+                p.received += rest
+                end = last
+            else:  # one frame
+                if lead.next_tick is not None and lead.next_tick <= end:
+                    self._admit(end)
+                if on_frame is not None:
+                    on_frame(p, start, index, "received")
             self._on_bus = None
             self._lead_end = None
             self.frame_received(p, end)
-            if node.items:
-                self._lead_frame(node.items[0], end)
-        self._admit(limit)
+            if items:
+                self._lead_frame(items[0], end)
+        if lead.next_tick is not None and lead.next_tick <= limit:
+            self._admit(limit)
 
     def _lead_run_end(self, tick: int) -> None:
         self._play_lead(tick)
