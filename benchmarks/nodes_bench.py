@@ -1,6 +1,7 @@
 """Computing nodes: their cost in run time, and the servo sweep of the README (docs/nodes.md).
 
     .venv/bin/python benchmarks/nodes_bench.py [--repeat N] [--stop T]   # target: ≤ 1.3×
+    .venv/bin/python benchmarks/nodes_bench.py --instructions [--stop T] # the same, in instructions
     .venv/bin/python benchmarks/nodes_bench.py --sweep                   # the README's table
     .venv/bin/python benchmarks/nodes_bench.py --rta                     # RTA and EDF tables
 
@@ -8,10 +9,14 @@ The ratio times the in-process simulation of ``scenarios/truetime_servo.yaml`` (
 CAN, its controller a job on ``ecu`` beside a higher-priority task, the interfering node's
 traffic) and of the same without the traffic against the same scenario without ``nodes``
 (the controller acting at the delivery, no CPU, no interfering traffic), alternating,
-best of N, in process CPU time. ``--sweep`` runs the scenario over the interfering node's
-bus share and prints the control cost, the control delay and the bus load per share (the
-same points as ``corpet sweep scenarios/truetime_servo.yaml --set
-nodes.noise.traffic.share=...``). ``--rta`` prints, for the task sets of
+best of N, in process CPU time. ``--instructions`` counts instead the instructions each
+simulation executes (valgrind's callgrind, in a process of its own per variant: a run of T
+minus a run of 0.01 s, which leaves the simulation's own count): repeatable to a fraction
+of a percent whatever else the machine does, where CPU times on a shared machine move by
+tens of percent (it takes a few minutes; valgrind must be installed). ``--sweep`` runs the
+scenario over the interfering node's bus share and prints the control cost, the control
+delay and the bus load per share (the same points as ``corpet sweep
+scenarios/truetime_servo.yaml --set nodes.noise.traffic.share=...``). ``--rta`` prints, for the task sets of
 ``tests/test_nodes.py``, the Joseph–Pandya response times against the largest simulated
 ones (synchronous release, two hyperperiods), and EDF's deadline misses below and above
 U = 1. Not part of the test suite.
@@ -21,8 +26,12 @@ from __future__ import annotations
 
 import argparse
 import copy
+import re
+import shutil
+import subprocess
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -56,11 +65,17 @@ def timed(
     return time.process_time() - t0, res
 
 
-def ratio(repeat: int, stop: float) -> None:
+def variants() -> dict[str, dict[str, Any]]:
+    """The scenario without nodes, with the CPU's tasks only, and with all its nodes."""
     with_nodes, plain = scenarios()
     cpu_only = copy.deepcopy(with_nodes)
     del cpu_only["nodes"]["noise"]  # the CPU's tasks only: no interfering traffic on the bus
-    runs = {"without nodes": plain, "CPU nodes (no traffic)": cpu_only, "all nodes": with_nodes}
+    return {"without nodes": plain, "CPU nodes (no traffic)": cpu_only, "all nodes": with_nodes}
+
+
+def ratio(repeat: int, stop: float) -> None:
+    runs = variants()
+    with_nodes = runs["all nodes"]
     timed(with_nodes, 0.5)  # load the FMU code and warm caches
     best = dict.fromkeys(runs, float("inf"))
     for _ in range(repeat):
@@ -70,6 +85,43 @@ def ratio(repeat: int, stop: float) -> None:
     base = best["without nodes"]
     parts = [f"{key} {t:.3f} s ({t / base:.2f}×)" for key, t in best.items()]
     print(f"{stop:g} s simulated, CPU time, best of {repeat}: " + ", ".join(parts))
+
+
+SETUP_STOP = 0.01  # the run whose count is the set-up's (imports, loading, warm-up)
+
+
+def _child(variant: str, stop: float) -> None:
+    """One variant's simulation after the same warm-up (the process callgrind counts)."""
+    runs = variants()
+    timed(runs["all nodes"], 0.05)
+    timed(runs[variant], stop)
+
+
+def _count(variant: str, stop: float) -> int:
+    cmd = [
+        "valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null",
+        sys.executable, __file__, "--child", variant, "--stop", repr(stop),
+    ]  # fmt: skip
+    out = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    found = re.search(r"Collected : (\d+)", out.stderr)
+    if out.returncode != 0 or found is None:
+        raise SystemExit(f"callgrind run of {variant!r} failed:\n{out.stderr[-2000:]}")
+    return int(found.group(1))
+
+
+def instructions(stop: float) -> None:
+    if shutil.which("valgrind") is None:
+        print("--instructions needs valgrind (callgrind) on the PATH", file=sys.stderr)
+        raise SystemExit(2)
+    names = list(variants())
+    jobs = [(v, s) for v in names for s in (stop, SETUP_STOP)]
+    with ThreadPoolExecutor(max_workers=2) as pool:  # two valgrind processes at a time
+        counts = dict(zip(jobs, pool.map(lambda job: _count(*job), jobs), strict=True))
+    own = {v: counts[(v, stop)] - counts[(v, SETUP_STOP)] for v in names}
+    base = own["without nodes"]
+    parts = [f"{v} {own[v] / 1e6:.0f} M ({own[v] / base:.3f}×)" for v in names]
+    head = f"{stop:g} s simulated, instructions (callgrind, a run minus a {SETUP_STOP:g} s run): "
+    print(head + ", ".join(parts))
 
 
 def sweep(stop: float | None) -> None:
@@ -168,8 +220,14 @@ def main() -> None:
     )
     p.add_argument("--sweep", action="store_true")
     p.add_argument("--rta", action="store_true")
+    p.add_argument("--instructions", action="store_true")
+    p.add_argument("--child", help=argparse.SUPPRESS)
     args = p.parse_args()
-    if args.rta:
+    if args.child:
+        _child(args.child, args.stop)
+    elif args.instructions:
+        instructions(args.stop if args.stop is not None else 20.0)
+    elif args.rta:
         rta()
     elif args.sweep:
         sweep(args.stop)

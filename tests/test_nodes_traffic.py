@@ -119,3 +119,35 @@ def test_the_bus_leads_only_a_source_nothing_can_tell_from_events(monkeypatch: p
     res, flags = run(sc, monkeypatch, lead=True)
     assert flags == [False]
     assert res.report["nodes"]["ecu"]["traffic"]["messages"] > 0
+
+
+@pytest.mark.parametrize(("phase", "order"), [("SAMPLE", ["a", "b", "c"]), ("CPU", ["a", "c", "b"])])
+def test_a_cpu_phase_offer_at_a_frame_end_waits_for_the_next_decision(phase: str, order: list[str]) -> None:
+    """docs/nodes.md, Time and order: the bus decides in the DELIVER phase, a CPU's jobs
+    send in the later CPU phase. Frame a ends at d; c (low priority) is queued meanwhile; b
+    (the highest priority) is offered at d — in the SAMPLE phase it takes part in the
+    arbitration at d and wins it, in the CPU phase (a job completing at d) it waits for c."""
+    import simpy
+
+    from corpet_cosim.engine.timebase import Phase, Scheduler, TimeBase
+    from corpet_cosim.network.link import Impairments
+    from corpet_cosim.scenario.schema import MediumConfig
+
+    env = simpy.Environment()
+    tb = TimeBase(1e-6)
+    sched = Scheduler(env, tb, 100_000)
+    bus = CanBus(MediumConfig.model_validate({"kind": "can", "bitrate": 125000}), sched, tb.tick, 100_000)
+    priorities = {"a": 5, "b": 1, "c": 9}
+    ports = {n: bus.port(n, prio, Impairments(), 1, k) for k, (n, prio) in enumerate(priorities.items())}
+    sent: list[str] = []
+
+    def send(name: str) -> None:
+        msg = type("M", (), {"tick": int(env.now), "nbytes": 8, "channel": None})()
+        ports[name].send(msg, lambda m, t, n=name: sent.append(n), lambda m, cause: None)
+
+    d = bus.frame_ticks(8)
+    sched.call_at(0, Phase.SAMPLE, lambda: send("a"))
+    sched.call_at(1, Phase.SAMPLE, lambda: send("c"))
+    sched.call_at(d, Phase[phase], lambda: send("b"))
+    env.run(until=100_000)
+    assert sent == order

@@ -60,26 +60,31 @@ class FrameLog:
         self._encoding = encoding
         self._tick = tick
         #: the last message seen and the parts of its rows: (it, its channel's kind, sender
-        #: and receiver, its send time in s, the hex data of each of its frames)
+        #: and receiver, its send time in s, the hex data of each of its frames, its frames)
         self._last: tuple[Any, ...] = (None,)
 
     def _message(self, p: Any) -> tuple[Any, ...]:
         msg = p.msg
         last = self._last
         if last[0] is not msg:
-            hexed = encode(msg.payload, self._encoding, self._tick, msg.nbytes).hex().upper()
-            data = []
-            first = 0
-            for size in p.frames:  # two hex digits per byte
-                data.append(hexed[2 * first : 2 * (first + size)])
-                first += size
+            payload = msg.payload
+            again = last[0] is not None and payload is last[0].payload and p.frames == last[6]
+            if again and getattr(payload, "constant", False):
+                data = last[5]  # a constant payload again in the same frames (traffic's no data)
+            else:
+                hexed = encode(payload, self._encoding, self._tick, msg.nbytes).hex().upper()
+                data = []
+                first = 0
+                for size in p.frames:  # two hex digits per byte
+                    data.append(hexed[2 * first : 2 * (first + size)])
+                    first += size
             ch = msg.channel
-            last = self._last = (msg, ch.kind, ch.sender, ch.receiver, self._seconds(msg.tick), data)
+            last = (msg, ch.kind, ch.sender, ch.receiver, self._seconds(msg.tick), data, p.frames)
+            self._last = last
         return last
 
     def __call__(self, p: Any, start: int, index: int, outcome: str) -> None:
-        _, kind, sender, receiver, sent, data = self._message(p)
-        frames = p.frames
+        _, kind, sender, receiver, sent, data, frames = self._message(p)
         self._sink((
             self._seconds(start), p.priority, kind, sender, receiver, sent,
             index, len(frames), frames[index], data[index], outcome,
@@ -88,8 +93,8 @@ class FrameLog:
     def received(self, p: Any, start: int, index: int, count: int) -> None:
         """``count`` frames of ``p`` from ``index`` on, back to back from ``start``, received
         (what as many calls would log; handed to the sink's ``rows`` at once if it has one)."""
-        _, kind, sender, receiver, sent, data = self._message(p)
-        frames, durations, seconds = p.frames, p.durations, self._seconds
+        _, kind, sender, receiver, sent, data, frames = self._message(p)
+        durations, seconds = p.durations, self._seconds
         n, prio = len(frames), p.priority
         rows = []
         for k in range(index, index + count):

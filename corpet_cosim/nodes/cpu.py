@@ -143,7 +143,9 @@ class Cpu:
             heapq.heappush(self._ready, (key, job))
         else:
             task.queued += 1
-        self._settle(now)
+        self._dispatch(now)  # _settle, inlined: a release is the CPU's most frequent call
+        if self._done:
+            self._call_done()
         return job
 
     def advance(self, now: int) -> None:
@@ -248,6 +250,10 @@ class Cpu:
         """Dispatch, then call the completed jobs' callbacks (the CPU is consistent by then,
         so a callback may release another job)."""
         self._dispatch(now)
+        if self._done:
+            self._call_done()
+
+    def _call_done(self) -> None:
         while self._done:  # (one job at most, most often)
             done, self._done = self._done, []
             for job in done:

@@ -42,9 +42,12 @@ class _Owner:
 
 @dataclass(frozen=True)
 class _NoData:
-    """The payload of an interfering message: no values (its bytes on the bus are zeros)."""
+    """The payload of an interfering message: no values (its bytes on the bus are zeros).
+    ``constant``: every message of a source carries this one object, so a frame log may
+    encode it once (``engine/recorder.py``)."""
 
     values: tuple[float, ...] = ()
+    constant: bool = True
 
 
 NO_DATA = _NoData()
