@@ -101,3 +101,14 @@ def tails(sim: Simulation) -> dict[str, float]:
 
 def observer_counts(sim: Simulation) -> tuple[int, int]:
     return (sum(c.stats.count for c in sim.channels), sum(c.stats.periodic_count for c in sim.channels))
+
+
+def set_dotted(sc: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
+    """``sc`` with each ``"a.b.c": value`` of ``overrides`` set (missing levels made)."""
+    for key, value in overrides.items():
+        node: Any = sc
+        *path, last = key.split(".")
+        for part in path:
+            node = node.setdefault(part, {})
+        node[last] = value
+    return sc

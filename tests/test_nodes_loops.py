@@ -16,7 +16,7 @@ import corpet_cosim as corpet
 from corpet_cosim.agents.loop_laws import StateFeedback, register_loop_law
 from corpet_cosim.cli import main
 from corpet_cosim.errors import ScenarioError
-from tests.helpers import FMUS
+from tests.helpers import FMUS, set_dotted
 
 K = [[1.0, -4.0]]
 
@@ -40,13 +40,7 @@ def planar(stop: float = 2.0, **extra: Any) -> dict[str, Any]:
             }
         },
     }
-    for key, value in extra.items():
-        node: Any = sc
-        *path, last = key.split(".")
-        for part in path:
-            node = node.setdefault(part, {})
-        node[last] = value
-    return sc
+    return set_dotted(sc, extra)
 
 
 def loop_columns(res: Any) -> dict[str, np.ndarray]:

@@ -16,6 +16,7 @@ import yaml
 import corpet_cosim as corpet
 from corpet_cosim.engine import simulation
 from corpet_cosim.network.media.can import CanBus
+from tests.helpers import set_dotted
 
 SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "truetime_servo.yaml"
 
@@ -24,13 +25,7 @@ def servo(stop: float, **overrides: Any) -> dict[str, Any]:
     sc = yaml.safe_load(SCENARIO.read_text(encoding="utf-8"))
     sc["loops"]["servo"]["plant"]["fmu"] = str(SCENARIO.parent / sc["loops"]["servo"]["plant"]["fmu"])
     sc["time"]["stop"] = stop
-    for key, value in overrides.items():
-        node: Any = sc
-        *path, last = key.split(".")
-        for part in path:
-            node = node.setdefault(part, {})
-        node[last] = value
-    return sc
+    return set_dotted(sc, overrides)
 
 
 def without_wall_time(report: dict[str, Any]) -> dict[str, Any]:
@@ -151,3 +146,48 @@ def test_a_cpu_phase_offer_at_a_frame_end_waits_for_the_next_decision(phase: str
     sched.call_at(d, Phase[phase], lambda: send("b"))
     env.run(until=100_000)
     assert sent == order
+
+
+@pytest.mark.parametrize(("fail_at", "mode"), [(0.250641, 2.0), (0.4113, 3.0), (0.12, 1.0)])
+def test_a_run_that_fails_keeps_the_led_traffic_up_to_the_failure(
+    fail_at: float, mode: float, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The plant fails mid-run (an FMI error, a discard, a NaN output): the report and
+    frames.csv of what was simulated are the same with the bus leading the traffic as with
+    an event per arrival and frame — the led traffic is played to where the kernel's
+    events ran (the failure's own instant included), not to the report's span."""
+    from tests.helpers import FMUS
+
+    sc = servo(1.0)
+    sc["loops"]["servo"]["plant"] = {
+        "fmu": str(FMUS / "FaultyPlant.fmu"),
+        "inputs": ["u"],
+        "outputs": ["x"],
+        "start": {"x": 1.0},
+        "parameters": {"a": -1.0, "failAt": fail_at, "failMode": mode},
+    }
+    led, flags = run(sc, monkeypatch, lead=True)
+    events, _ = run(sc, monkeypatch, lead=False)
+    assert flags == [True] and led.report["error"] is not None and not led.report["complete"]
+    assert led.report["nodes"]["noise"]["traffic"]["messages"] > 5
+    assert_same(led, events)
+
+
+def test_a_stepped_run_reports_the_led_traffic_as_far_as_it_ran(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``Simulation.run(until)`` then ``report()``: the medium's counts cover every event
+    the kernel ran (instants ≤ until), as with an event per frame."""
+
+    def stepped(lead: bool) -> list[Any]:
+        out = []
+        with monkeypatch.context() as m:
+            if not lead:
+                m.setattr(CanBus, "adopt", lambda self, source: False)
+            with corpet.Simulation(corpet.load_scenario(servo(0.5))) as sim:
+                for until in (0.0731, 0.198029, 0.3):
+                    sim.run_safely(until)
+                    out.append((without_wall_time(sim.report()), sim.recorder.frames()))
+        return out
+
+    led, events = stepped(True), stepped(False)
+    assert led == events
+    assert led[1][0]["network"]["medium"]["frames"] > led[0][0]["network"]["medium"]["frames"] > 0

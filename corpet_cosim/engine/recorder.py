@@ -54,8 +54,9 @@ class FrameLog:
     (the channel's priority), channel, the message's send time, index and count of frames,
     data length and data (hex), outcome. A message is encoded once for all its frames."""
 
-    def __init__(self, sink: Any, seconds: Any, encoding: str, tick: float) -> None:
+    def __init__(self, sink: Any, seconds: Any, encoding: str, tick: float, rows: Any = None) -> None:
         self._sink = sink
+        self._rows = rows  # the sink for several rows at once (a recorder's frame_rows), if any
         self._seconds = seconds
         self._encoding = encoding
         self._tick = tick
@@ -101,9 +102,8 @@ class FrameLog:
             row = (seconds(start), prio, kind, sender, receiver, sent, k, n, frames[k], data[k], "received")
             rows.append(row)
             start += durations[k]
-        owner = getattr(self._sink, "__self__", None)  # a recorder's frame(): its frame_rows()
-        if owner is not None and hasattr(owner, "frame_rows"):
-            owner.frame_rows(rows)
+        if self._rows is not None:
+            self._rows(rows)
         else:
             for row in rows:
                 self._sink(row)

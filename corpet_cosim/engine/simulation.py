@@ -141,6 +141,9 @@ class Simulation:
         #: the plant FMUs are freed (``close``): the simulation can no longer run
         self.closed = False
         self._until_ticks = -1  # the last instant ``run`` went through (tick)
+        #: the kernel's events have run for every tick before this one (on a failure or an
+        #: interruption: before and at the instant it happened)
+        self._reached_ticks = 0
         try:
             self._build()
         except BaseException:
@@ -238,7 +241,9 @@ class Simulation:
         sink = getattr(self.recorder, "frame", None)
         if not isinstance(self.medium, CanBus) or sink is None:
             return
-        self.medium.on_frame = FrameLog(sink, self.tb.seconds, self.sc.network.medium.encoding, self.tb.tick)
+        rows = getattr(self.recorder, "frame_rows", None)
+        encoding = self.sc.network.medium.encoding
+        self.medium.on_frame = FrameLog(sink, self.tb.seconds, encoding, self.tb.tick, rows)
 
     def _start_processes(self) -> None:
         """One process for all sampling clocks on true time (one per clock (node clock,
@@ -623,10 +628,16 @@ class Simulation:
         try:
             self.env.run(until=end)
         except CorpetError as exc:
+            self._reached_ticks = min(end, int(self.env.now) + 1)
             # SimPy re-raises a process's exception as a copy made from its args, with the
             # original as __cause__: raise the original, which knows agent, FMU and time
             original = exc.__cause__ if isinstance(exc.__cause__, CorpetError) else exc
             raise original from original.__cause__
+        except BaseException:  # an interruption (Ctrl-C): the state so far stays readable
+            self._reached_ticks = min(end, int(self.env.now) + 1)
+            raise
+        else:
+            self._reached_ticks = end
         finally:
             if self._compiled is not None:
                 self._compiled.release()
@@ -672,13 +683,20 @@ class Simulation:
         control instant it finished."""
         return self.stop if self.complete else self.tb.round(self.time)
 
+    def settle_medium(self) -> None:
+        """Bring what the shared medium decides without events (CAN's led traffic) to where
+        the kernel's events have run: every tick before ``_reached_ticks`` (after a failure,
+        the failure's own instant included: docs/nodes.md)."""
+        if self.medium is not None:
+            self.medium.settle(min(self.stop_ticks, self._reached_ticks))
+
     def finish(self) -> None:
         """End the recording: log the transmissions still in flight and flush."""
         if self.finished:
             return
         self.finished = True
         if self.medium is not None:  # messages still wholly queued: "queued", not "in_flight"
-            self.medium.settle(min(self.stop_ticks, self.tb.ticks(self.simulated_time)))
+            self.settle_medium()
             self.medium.mark_queued()
         if isinstance(self.medium, CanBus):
             self.medium.flush_frames()

@@ -99,6 +99,9 @@ def build_report(sim: Any, *, wall_time_s: float, error: str | None = None) -> d
     the tail window, and a verdict ``converged`` is true only for a complete run whose tail
     metric is within the tolerance it names.
     """
+    settle = getattr(sim, "settle_medium", None)
+    if settle is not None:  # the led traffic played to where the kernel's events have run
+        settle()
     stop = sim.stop
     complete = bool(sim.complete)
     tolerance = sim.sc.report.tolerance

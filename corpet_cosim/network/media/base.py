@@ -319,15 +319,14 @@ class SharedMedium:
         self.drop(p, LOSS, tick)
 
     def settle(self, end: int) -> None:
-        """Bring what the medium decides without events up to the span [0, end) (ticks),
-        before a report: nothing, unless a subclass drives messages itself (CAN's leading
-        traffic)."""
+        """Bring what the medium decides without events up to the ticks [0, end) the kernel
+        has run (before a report, ``Simulation.settle_medium``): nothing, unless a subclass
+        drives messages itself (CAN's led traffic)."""
 
     # -------------------------------------------------------------- report
     def report(self, simulated: float) -> dict[str, Any]:
         """``network.medium`` of report.json over the simulated span (s)."""
         span = max(1, min(self.stop_ticks, round(simulated / self.tick)))
-        self.settle(span)
         for node in self.nodes.values():
             node._account(span)
         offered = self.offered_load(span)

@@ -302,6 +302,6 @@ class CanBus(SharedMedium):
         self._arbitrate(tick)
 
     def settle(self, end: int) -> None:
-        """Play the leading source's arrivals and frames before ``end`` (the report's span)."""
+        """Play the leading source's arrivals and frames at ticks before ``end``."""
         if self._lead is not None and end > 0:
             self._play_lead(end - 1)
