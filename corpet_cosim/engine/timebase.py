@@ -87,17 +87,10 @@ class Scheduler:
     def call_at(self, tick: int, phase: Phase, callback: Callable[[], None]) -> None:
         """Run ``callback`` at ``tick`` in ``phase``, unless that is at or after the stop."""
         if tick < self.stop_ticks:
-            self.count += 1
-            event = PhasedTimeout(self.env, tick - int(self.env.now), phase)
-            event.callbacks.append(lambda _event: callback())
+            self.at(tick, phase).callbacks.append(lambda _event: callback())
 
     def deliver_at(self, tick: int, callback: Callable[[], None]) -> None:
-        """:meth:`call_at` in the DELIVER phase (the media's and links' hot path, inlined)."""
-        if tick < self.stop_ticks:
-            self.count += 1
-            PhasedTimeout(self.env, tick - int(self.env.now), Phase.DELIVER).callbacks.append(
-                lambda _event: callback()
-            )
+        self.call_at(tick, Phase.DELIVER, callback)
 
     def ticks(self, seconds: float) -> int:
         return self.tb.ticks(seconds)

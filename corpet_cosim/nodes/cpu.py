@@ -101,7 +101,6 @@ class Cpu:
         #: (tick, task name) of every release in ``window``
         self.releases: list[tuple[int, str]] = []
         self._window = window
-        self._edf = scheduler == EDF
         self._since = 0  # the running job runs since this tick
         self._callbacks = 0  # unfinished jobs with an on_complete
 
@@ -118,34 +117,30 @@ class Cpu:
         payload: Any = None,
     ) -> Job | None:
         """A job of ``task`` is released at ``now``; returns it (None: skipped)."""
-        if self.running is not None and self.last < now:
-            self._advance(now)
-        elif now > self.last:
-            self.last = now
+        self._advance(now)
         w = self._window
         if w is not None and w[0] <= now < w[1]:
             self.releases.append((now, task.name))
-        pending = task.pending
-        if pending and task.overlap == SKIP:
+        if task.pending and task.overlap == SKIP:
             task.skipped += 1
             self._settle(now)
             return None
         c = task.execution()
-        seq = self._seq = self._seq + 1
+        self._seq += 1
         deadline = now + task.deadline
-        key = (deadline if self._edf else task.priority, now, task.index, seq)
-        job = Job(task, now, deadline, c, c, seq, key, on_complete, payload)
+        first = deadline if self.scheduler == EDF else task.priority
+        job = Job(
+            task, now, deadline, c, c, self._seq, (first, now, task.index, self._seq), on_complete, payload
+        )
         task.jobs += 1
         if on_complete is not None:
             self._callbacks += 1
-        pending.append(job)
-        if len(pending) == 1:
-            heapq.heappush(self._ready, (key, job))
+        task.pending.append(job)
+        if len(task.pending) == 1:
+            heapq.heappush(self._ready, (job.key, job))
         else:
             task.queued += 1
-        self._dispatch(now)  # _settle, inlined: a release is the CPU's most frequent call
-        if self._done:
-            self._call_done()
+        self._settle(now)
         return job
 
     def advance(self, now: int) -> None:
@@ -201,8 +196,8 @@ class Cpu:
     def _advance(self, now: int) -> None:
         """Run the CPU from ``last`` to ``now``: the running job progresses; each job that
         completes on the way is finished at its exact tick and the next one dispatched."""
-        job = self.running
-        while job is not None and self.last < now:
+        while self.running is not None and self.last < now:
+            job = self.running
             run = min(now - self.last, job.remaining)
             job.remaining -= run
             self.busy += run
@@ -210,7 +205,6 @@ class Cpu:
             if job.remaining == 0:
                 self._finish(job, self.last)
                 self._dispatch(self.last)
-            job = self.running
         self.last = max(self.last, now)
 
     def _finish(self, job: Job, tick: int) -> None:
@@ -241,8 +235,7 @@ class Cpu:
         if current is not None:
             if not current.done:
                 current.task.preemptions += 1
-            if self._window is not None:
-                self._segment(self._since, now, current.task.name)
+            self._segment(self._since, now, current.task.name)
         self.running = nxt
         self._since = now
 
@@ -250,11 +243,7 @@ class Cpu:
         """Dispatch, then call the completed jobs' callbacks (the CPU is consistent by then,
         so a callback may release another job)."""
         self._dispatch(now)
-        if self._done:
-            self._call_done()
-
-    def _call_done(self) -> None:
-        while self._done:  # (one job at most, most often)
+        while self._done:
             done, self._done = self._done, []
             for job in done:
                 assert job.on_complete is not None

@@ -173,24 +173,19 @@ class NodeRuntime:
         wake-up, the report — catches up first."""
         due, deadlines = self._due, self._deadlines
         while True:
-            if deadlines:  # (only with overrun: abort)
-                release = due[0][0] if due else None
-                deadline = deadlines[0][0]
-                if deadline <= now and (release is None or deadline <= release):
-                    _, _, late = heapq.heappop(deadlines)
-                    self.cpu.abort(late, late.deadline)  # overrun: abort, at the job's deadline
-                    continue
-            if not due or due[0][0] > now:
-                return
-            tick, k, task, instants = due[0]
-            nxt = next(instants, None)
-            if nxt is None:
-                heapq.heappop(due)
+            release = due[0][0] if due else None
+            deadline = deadlines[0][0] if deadlines else None
+            if deadline is not None and deadline <= now and (release is None or deadline <= release):
+                _, _, job = heapq.heappop(deadlines)
+                self.cpu.abort(job, job.deadline)  # overrun: abort, at the job's deadline
+            elif release is not None and release <= now:
+                tick, k, task, instants = heapq.heappop(due)
+                self._release(task, tick, None, None)
+                nxt = next(instants, None)
+                if nxt is not None:
+                    heapq.heappush(due, (nxt, k, task, instants))
             else:
-                heapq.heapreplace(due, (nxt, k, task, instants))
-            job = self.cpu.release(task, tick)  # _release, inlined
-            if job is not None and task.overrun == ABORT:
-                heapq.heappush(self._deadlines, (job.deadline, job.seq, job))
+                return
 
     def controller(self, loop: str, ctrl: Any, sensor_period: float) -> NodeRelease:
         """The task ``LOOP.controller`` of a loop's controller on this CPU (after the node's

@@ -161,7 +161,7 @@ class CanBus(SharedMedium):
             return
         self._busy = True
         p = best
-        if self._lead is not None and p.port is self._lead.port:
+        if lead is not None and p.port is lead.port:
             self._lead_frame(p, tick)
             self._lead_run()
             return
