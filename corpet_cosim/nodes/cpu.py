@@ -71,8 +71,7 @@ class Job:
     task: Task
     release: int
     deadline: int  # absolute (ticks)
-    execution: int
-    remaining: int
+    remaining: int  # execution time still to run (ticks)
     seq: int
     key: tuple[int, int, int, int]
     on_complete: Callable[[Job, int], None] | None = None
@@ -101,14 +100,26 @@ class Cpu:
         #: (tick, task name) of every release in ``window``
         self.releases: list[tuple[int, str]] = []
         self._window = window
+        #: whether a release or a stretch may still meet ``window`` (off once time passes it)
+        self._tracing = window is not None
+        self._edf = scheduler == EDF
         self._since = 0  # the running job runs since this tick
         self._callbacks = 0  # unfinished jobs with an on_complete
+        #: (deadline, job number, job) of the released jobs of ``overrun: abort`` tasks: the
+        #: node applies :meth:`abort` at each (``nodes/process.py``)
+        self.deadlines: list[tuple[int, int, Job]] = []
 
     def add_task(self, task: Task) -> Task:
         self.tasks.append(task)
         return task
 
     # ------------------------------------------------------------------ the core
+    # Invariant between operations: the running job is the ready job of the smallest key
+    # (the top of ``_ready`` once the jobs marked done by an ``abort`` are popped), or None
+    # when no job is ready. So a release changes the running job only if it is pushed with
+    # a smaller key, an abort only if it removes the running job or makes a task's next job
+    # ready, and a completion always (the completed job is the top).
+
     def release(
         self,
         task: Task,
@@ -118,35 +129,44 @@ class Cpu:
     ) -> Job | None:
         """A job of ``task`` is released at ``now``; returns it (None: skipped)."""
         self._advance(now)
-        w = self._window
-        if w is not None and w[0] <= now < w[1]:
-            self.releases.append((now, task.name))
+        if self._tracing:
+            w = self._window
+            assert w is not None
+            if w[0] <= now < w[1]:
+                self.releases.append((now, task.name))
         if task.pending and task.overlap == SKIP:
             task.skipped += 1
-            self._settle(now)
+            if self._done:
+                self._run_callbacks()
             return None
         c = task.execution()
-        self._seq += 1
+        seq = self._seq = self._seq + 1
         deadline = now + task.deadline
-        first = deadline if self.scheduler == EDF else task.priority
-        job = Job(
-            task, now, deadline, c, c, self._seq, (first, now, task.index, self._seq), on_complete, payload
-        )
+        key = (deadline if self._edf else task.priority, now, task.index, seq)
+        job = Job(task, now, deadline, c, seq, key, on_complete, payload)
         task.jobs += 1
         if on_complete is not None:
             self._callbacks += 1
-        task.pending.append(job)
-        if len(task.pending) == 1:
-            heapq.heappush(self._ready, (job.key, job))
+        if task.overrun == ABORT:
+            heapq.heappush(self.deadlines, (deadline, seq, job))
+        pending = task.pending
+        pending.append(job)
+        if len(pending) == 1:
+            heapq.heappush(self._ready, (key, job))
+            running = self.running
+            if running is None or key < running.key:
+                self._switch(job, now)
         else:
             task.queued += 1
-        self._settle(now)
+        if self._done:
+            self._run_callbacks()
         return job
 
     def advance(self, now: int) -> None:
         """Account the CPU up to ``now``, completing the jobs that finish by then."""
         self._advance(now)
-        self._settle(now)
+        if self._done:
+            self._run_callbacks()
 
     def abort(self, job: Job, now: int) -> None:
         """``job``'s deadline at ``now`` (``overrun: abort``): if it is still unfinished it
@@ -164,7 +184,9 @@ class Cpu:
             if head and task.pending:
                 nxt = task.pending[0]
                 heapq.heappush(self._ready, (nxt.key, nxt))
-        self._settle(now)
+            self._dispatch(now)
+        if self._done:
+            self._run_callbacks()
 
     def next_callback(self) -> int | None:
         """The tick at which the first job with an ``on_complete`` completes if nothing else
@@ -196,18 +218,24 @@ class Cpu:
     def _advance(self, now: int) -> None:
         """Run the CPU from ``last`` to ``now``: the running job progresses; each job that
         completes on the way is finished at its exact tick and the next one dispatched."""
-        while self.running is not None and self.last < now:
-            job = self.running
-            run = min(now - self.last, job.remaining)
-            job.remaining -= run
-            self.busy += run
-            self.last += run
-            if job.remaining == 0:
-                self._finish(job, self.last)
-                self._dispatch(self.last)
+        job = self.running
+        while job is not None:
+            run = now - self.last
+            if run < job.remaining:  # it runs on past ``now`` (or ``now`` is not later)
+                if run > 0:
+                    job.remaining -= run
+                    self.busy += run
+                    self.last = now
+                return
+            tick = self.last = self.last + job.remaining
+            self.busy += job.remaining
+            job.remaining = 0
+            job = self._finish(job, tick)
         self.last = max(self.last, now)
 
-    def _finish(self, job: Job, tick: int) -> None:
+    def _finish(self, job: Job, tick: int) -> Job | None:
+        """``job`` (the running one, the top of ``_ready``) completes at ``tick``; the job
+        dispatched next is returned."""
         job.done = True
         job.finish = tick
         task = job.task
@@ -215,13 +243,19 @@ class Cpu:
         task.responses.append(tick - job.release)
         if tick > job.deadline:
             task.misses += 1
-        task.pending.popleft()
-        if task.pending:
-            nxt = task.pending[0]
-            heapq.heappush(self._ready, (nxt.key, nxt))
+        pending = task.pending
+        pending.popleft()
+        ready = self._ready
+        if pending:  # the task's next job (a larger key: the top stays ``job`` until popped)
+            nxt = pending[0]
+            heapq.heapreplace(ready, (nxt.key, nxt))
+        else:
+            heapq.heappop(ready)
         if job.on_complete is not None:
             self._callbacks -= 1
             self._done.append(job)
+        self._dispatch(tick)
+        return self.running
 
     def _dispatch(self, now: int) -> None:
         """The ready job of the smallest key runs (the running one keeps the CPU on a tie)."""
@@ -229,20 +263,23 @@ class Cpu:
         while ready and ready[0][1].done:
             heapq.heappop(ready)
         nxt = ready[0][1] if ready else None
+        if nxt is not self.running:
+            self._switch(nxt, now)
+
+    def _switch(self, nxt: Job | None, now: int) -> None:
+        """``nxt`` takes the CPU at ``now`` (a running job not done is preempted)."""
         current = self.running
-        if nxt is current:
-            return
         if current is not None:
             if not current.done:
                 current.task.preemptions += 1
-            self._segment(self._since, now, current.task.name)
+            if self._tracing:
+                self._segment(self._since, now, current.task.name)
         self.running = nxt
         self._since = now
 
-    def _settle(self, now: int) -> None:
-        """Dispatch, then call the completed jobs' callbacks (the CPU is consistent by then,
-        so a callback may release another job)."""
-        self._dispatch(now)
+    def _run_callbacks(self) -> None:
+        """Call the completed jobs' callbacks (the CPU is consistent by then, so a callback
+        may release another job)."""
         while self._done:
             done, self._done = self._done, []
             for job in done:
@@ -251,7 +288,10 @@ class Cpu:
 
     def _segment(self, start: int, end: int, name: str) -> None:
         w = self._window
-        if w is not None and end > start and start < w[1] and end > w[0]:
+        assert w is not None
+        if start >= w[1]:  # time only moves on: nothing later meets the window
+            self._tracing = False
+        elif end > start and end > w[0]:
             self.trace.append((max(start, w[0]), min(end, w[1]), name))
 
     # ------------------------------------------------------------------ the report

@@ -35,7 +35,7 @@ import numpy as np
 
 from corpet_cosim.engine.timebase import Phase, Scheduler
 from corpet_cosim.network.clock import LocalClock
-from corpet_cosim.nodes.cpu import ABORT, Cpu, Job, Task
+from corpet_cosim.nodes.cpu import Cpu, Job, Task
 from corpet_cosim.scenario.nodes import NodeConfig, NormalTime, TaskConfig, UniformTime
 
 #: Tag in the execution-time streams' seeds (no other stream of the engine starts [seed, 27])
@@ -113,8 +113,8 @@ class NodeRuntime:
         self._armed: int | None = None
         #: the periodic tasks' next releases: (tick, task order, task, its later instants)
         self._due: list[tuple[int, int, Task, Iterator[int]]] = []
-        #: the deadlines of unfinished jobs of ``overrun: abort`` tasks: (tick, job number, job)
-        self._deadlines: list[tuple[int, int, Job]] = []
+        #: the deadlines of unfinished jobs of ``overrun: abort`` tasks (the CPU's list)
+        self._deadlines = self.cpu.deadlines
         #: the node's interfering messages on the shared medium (``nodes/traffic.py``)
         self.traffic: Any = None
         self.periodic: list[tuple[Task, TaskConfig]] = []
@@ -173,19 +173,19 @@ class NodeRuntime:
         wake-up, the report — catches up first."""
         due, deadlines = self._due, self._deadlines
         while True:
-            release = due[0][0] if due else None
-            deadline = deadlines[0][0] if deadlines else None
-            if deadline is not None and deadline <= now and (release is None or deadline <= release):
-                _, _, job = heapq.heappop(deadlines)
-                self.cpu.abort(job, job.deadline)  # overrun: abort, at the job's deadline
-            elif release is not None and release <= now:
-                tick, k, task, instants = heapq.heappop(due)
-                self._release(task, tick, None, None)
-                nxt = next(instants, None)
-                if nxt is not None:
-                    heapq.heappush(due, (nxt, k, task, instants))
-            else:
+            if deadlines:
+                tick = deadlines[0][0]
+                if tick <= now and (not due or tick <= due[0][0]):
+                    job = heapq.heappop(deadlines)[2]
+                    self.cpu.abort(job, tick)  # overrun: abort, at the job's deadline
+                    continue
+            if not due or due[0][0] > now:
                 return
+            tick, k, task, instants = heapq.heappop(due)
+            self.cpu.release(task, tick)
+            nxt = next(instants, None)
+            if nxt is not None:
+                heapq.heappush(due, (nxt, k, task, instants))
 
     def controller(self, loop: str, ctrl: Any, sensor_period: float) -> NodeRelease:
         """The task ``LOOP.controller`` of a loop's controller on this CPU (after the node's
@@ -210,19 +210,11 @@ class NodeRuntime:
         payload: Any = None,
     ) -> Job | None:
         """Release a job of ``task`` now (``tick`` is the current instant); ``on_complete(job,
-        tick)`` is called in the DELIVER phase of its completion tick. None: skipped."""
+        tick)`` is called at its completion tick (the CPU phase, docs/nodes.md). None: skipped."""
         if self._due or self._deadlines:
             self._catch_up(tick)
-        job = self._release(task, tick, on_complete, payload)
-        self._arm()
-        return job
-
-    def _release(
-        self, task: Task, tick: int, on_complete: Callable[[Job, int], None] | None, payload: Any
-    ) -> Job | None:
         job = self.cpu.release(task, tick, on_complete, payload)
-        if job is not None and task.overrun == ABORT:
-            heapq.heappush(self._deadlines, (job.deadline, job.seq, job))
+        self._arm()
         return job
 
     def _arm(self) -> None:
@@ -292,7 +284,7 @@ class NodeRelease:
     """A loop's controller as a task on a node (the loop's ``releaser``, ``engine/loops.py``):
     each delivered sample releases a job; when the job completes, the law computes u from
     that sample and the loop actuates it (sends it to the actuator, or applies it), in the
-    DELIVER phase of the completion tick. A skipped or aborted job gives no output: the
+    CPU phase of the completion tick. A skipped or aborted job gives no output: the
     plant holds its input."""
 
     def __init__(self, node: NodeRuntime, task: Task) -> None:
