@@ -52,7 +52,8 @@ class FrameLog:
     """A CAN bus's ``on_frame``: each frame (``p`` a queued message, ``network/media/base.py``'s
     ``Pending``) handed to ``sink`` as the values of a frames.csv row — its start, identifier
     (the channel's priority), channel, the message's send time, index and count of frames,
-    data length and data (hex), outcome. A message is encoded once for all its frames."""
+    data length and data (hex), outcome. A message is encoded once for all its frames, a
+    constant payload (``constant``: traffic's no data) once per message size."""
 
     def __init__(self, sink: Any, seconds: Any, encoding: str, tick: float, rows: Any = None) -> None:
         self._sink = sink
@@ -63,15 +64,18 @@ class FrameLog:
         #: the last message seen and the parts of its rows: (it, its channel's kind, sender
         #: and receiver, its send time in s, the hex data of each of its frames, its frames)
         self._last: tuple[Any, ...] = (None,)
+        #: message size → (a constant payload, the hex data of its frames): encoded once (a
+        #: message's frames on one bus depend on its size only)
+        self._constant: dict[int, tuple[Any, list[str]]] = {}
 
     def _message(self, p: Any) -> tuple[Any, ...]:
         msg = p.msg
         last = self._last
         if last[0] is not msg:
             payload = msg.payload
-            again = last[0] is not None and payload is last[0].payload and p.frames == last[6]
-            if again and getattr(payload, "constant", False):
-                data = last[5]  # a constant payload again in the same frames (traffic's no data)
+            hit = self._constant.get(msg.nbytes)
+            if hit is not None and hit[0] is payload:
+                data = hit[1]  # a constant payload in as many bytes again (traffic's no data)
             else:
                 hexed = encode(payload, self._encoding, self._tick, msg.nbytes).hex().upper()
                 data = []
@@ -79,6 +83,8 @@ class FrameLog:
                 for size in p.frames:  # two hex digits per byte
                     data.append(hexed[2 * first : 2 * (first + size)])
                     first += size
+                if getattr(payload, "constant", False):
+                    self._constant[msg.nbytes] = (payload, data)
             ch = msg.channel
             last = (msg, ch.kind, ch.sender, ch.receiver, self._seconds(msg.tick), data, p.frames)
             self._last = last
@@ -176,7 +182,7 @@ class ArrayRecorder:
         self.columns: list[str] = []
         self._rows: list[list[float]] = []
         self._events: list[tuple[Any, ...]] = []
-        self._frames: list[Sequence[Any]] = []
+        self._frames: list[tuple[Any, ...]] = []
         self._seconds: Any = None
 
     def start(self, columns: list[str], seconds: Any) -> None:
@@ -200,7 +206,7 @@ class ArrayRecorder:
 
     def frames(self) -> list[tuple[Any, ...]]:
         """The CAN frames (:class:`FrameLog`), in order of their start on the bus."""
-        return [tuple(f) for f in self._frames]
+        return list(self._frames)
 
     def signals(self) -> dict[str, np.ndarray]:
         data = np.array(self._rows, dtype=float).reshape(len(self._rows), len(self.columns))
