@@ -119,11 +119,9 @@ class CanBus(SharedMedium):
         self.on_frame: FrameSink | None = None
         self._on_bus: tuple[Pending, int] | None = None
         #: the leading traffic source (:meth:`adopt`), the end of its frame on the bus (None:
-        #: none), the tick of the idle bus's wake-up at its next arrival, and whether its
-        #: arrivals are being taken into its queue
+        #: none), and whether its arrivals are being taken into its queue
         self._lead: Any = None
         self._lead_end: int | None = None
-        self._lead_wake: int | None = None
         self._admitting = False
 
     def frame_sizes(self, nbytes: int) -> list[int]:
@@ -135,6 +133,11 @@ class CanBus(SharedMedium):
     def wake(self, node: Node, tick: int) -> None:
         if self._busy or self._arbitration_due or self._admitting:
             return  # arbitrated when the frame on the bus ends, or later in this instant
+        if self._lead is not None:
+            self._lead_to(tick)
+            if self._lead_end is not None:  # the leading source's frames hold the bus: the
+                self._lead_run()  # message is arbitrated at their end
+                return
         self._arbitration_due = True
         self.schedule.deliver_at(tick, lambda: self._arbitrate(tick))
 
@@ -157,14 +160,16 @@ class CanBus(SharedMedium):
                 ):
                     best = p
         if best is None:
-            self._arm_lead()
-            return
-        self._busy = True
+            return  # idle (the leading source's next arrival is played when the bus is next looked at)
         p = best
         if lead is not None and p.port is lead.port:
             self._lead_frame(p, tick)
-            self._lead_run()
+            for node in self.nodes.values():
+                if node.items and node is not p.port.node:  # someone waits for the bus
+                    self._lead_run()
+                    break
             return
+        self._busy = True
         end = self.start_frame(p, tick, p.durations[p.received])
         self._on_bus = (p, tick)
         self.schedule.deliver_at(end, lambda: self._frame_end(p, end))
@@ -194,15 +199,15 @@ class CanBus(SharedMedium):
     # own, and has no loss, latency or jitter, wins every arbitration it takes part in: from
     # the instant one of its frames wins until its queue is empty, its frames follow each
     # other back to back whatever else is offered, and none of them is seen by anything but
-    # the report and frames.csv. The bus then takes its arrivals into the queue when it next
-    # decides (arrivals at a tick before the bus's decision at that tick, as SAMPLE-phase
-    # offers would be) and plays its frames when the run of them ends (one event at the end
-    # of the queue's last frame; arrivals meanwhile extend the run) or when the run is
-    # reported. Only the idle bus needs an event at the next arrival: an arbitration in the
-    # DELIVER phase of that tick, as the offer's own would be (whatever else is offered at
-    # that tick, the source wins it). Every frame, queue statistic, frames.csv row and count
-    # is the one an event per arrival and frame gives (tests/test_nodes_traffic.py); the
-    # bus's other decisions are taken at the same instants, in the same phase.
+    # the report and frames.csv. The bus then plays its arrivals and frames itself, when it
+    # is next looked at: another channel's offer (``wake``: what happened at earlier ticks is
+    # played first), an arbitration (its arrivals at that tick are taken in before the
+    # decision, as SAMPLE-phase offers would be), or the report (``settle``). An event is
+    # needed only while another message waits for the bus: one at the end of the source's
+    # queued frames (the run; arrivals meanwhile extend it), where the bus arbitrates in the
+    # DELIVER phase as at a frame's end. Every frame, queue statistic, frames.csv row and
+    # count is the one an event per arrival and frame gives (tests/test_nodes_traffic.py);
+    # the bus's other decisions are taken at the same instants, in the same phase.
 
     def adopt(self, source: Any) -> bool:
         """Lead ``source`` (its ``port``, ``next_tick`` and ``offer_next()``) if it qualifies
@@ -214,7 +219,6 @@ class CanBus(SharedMedium):
             if other is not port and (other.node is port.node or other.priority <= port.priority):
                 return False
         self._lead = source
-        self._arm_lead()
         return True
 
     def _admit(self, limit: int) -> None:
@@ -225,20 +229,21 @@ class CanBus(SharedMedium):
             lead.offer_next()
         self._admitting = False
 
-    def _arm_lead(self) -> None:
-        """The bus is idle: an arbitration at the leading source's next arrival (DELIVER
-        phase, as the one its offer would call: whatever else is offered at that tick, the
-        source wins it)."""
+    def _lead_to(self, tick: int) -> None:
+        """Play the leading source at the ticks before ``tick`` (the bus carries no other
+        frame): its frame ends, and each arrival at an idle bus starts a frame (the source
+        wins the arbitration at that instant whatever else is offered)."""
         lead = self._lead
-        if lead is None or lead.next_tick is None or lead.next_tick == self._lead_wake:
-            return
-        tick = self._lead_wake = lead.next_tick
-        self.schedule.deliver_at(tick, lambda: self._lead_arrival(tick))
-
-    def _lead_arrival(self, tick: int) -> None:
-        if self._lead_wake == tick:
-            self._lead_wake = None
-        self._arbitrate(tick)  # (nothing if the bus is busy: the arrival waits for its end)
+        while True:
+            if self._lead_end is not None:
+                self._play_lead(tick - 1)
+                if self._lead_end is not None:
+                    return  # its frame on the bus ends at ``tick`` or later
+            arrival = lead.next_tick
+            if arrival is None or arrival >= tick:
+                return
+            self._admit(arrival)
+            self._lead_frame(lead.port.node.items[0], arrival)
 
     def _lead_frame(self, p: Pending, start: int) -> None:
         self._lead_end = self.start_frame(p, start, p.durations[p.received])
@@ -246,8 +251,9 @@ class CanBus(SharedMedium):
 
     def _lead_run(self) -> None:
         """An event at the end of the leading source's queued frames (the run's end, unless
-        arrivals meanwhile extend it)."""
+        arrivals meanwhile extend it), where the bus arbitrates: another message waits."""
         assert self._lead_end is not None
+        self._busy = True
         node = self._lead.port.node
         assert self._on_bus is not None
         head = self._on_bus[0]  # its frame on the bus ends at _lead_end
@@ -258,40 +264,42 @@ class CanBus(SharedMedium):
 
     def _play_lead(self, limit: int) -> None:
         """The leading source's arrivals and frame ends up to ``limit``, in tick order (at one
-        tick an arrival first); each frame end starts its queue's next frame, if any. A
-        message whose last frame ends by ``limit`` is played at once: its node's queue
-        changes only at that end, so its arrivals are taken in first."""
+        tick an arrival first); each frame end starts its queue's next frame, if any. The
+        frames of a message that end by ``limit`` are played at once: its node's queue
+        changes only at the message's last frame end, so the arrivals until then are taken
+        in first."""
         lead = self._lead
         items = lead.port.node.items
         on_frame = self.on_frame
         log_run = getattr(on_frame, "received", None)
+        bulk = on_frame is None or log_run is not None
         while self._lead_end is not None and self._lead_end <= limit:
             p, start = self._on_bus  # type: ignore[misc]
-            index = p.received  # the frame on the bus
-            rest = len(p.durations) - index - 1  # its frames after that one
-            end = self._lead_end
-            last = end + sum(p.durations[index + 1 :]) if rest else end
-            if last <= limit and (on_frame is None or log_run is not None):
-                if lead.next_tick is not None and lead.next_tick <= last:
-                    self._admit(last)
-                if log_run is not None:
-                    log_run(p, start, index, rest + 1)
-                if rest:
-                    self.start_frames(p, end, index + 1, rest)
-                p.received += rest
-                end = last
-            else:  # one frame
-                if lead.next_tick is not None and lead.next_tick <= end:
-                    self._admit(end)
-                if on_frame is not None:
-                    on_frame(p, start, index, "received")
+            index = p.received  # the frame on the bus, ending at _lead_end
+            durations = p.durations
+            first_end = end = self._lead_end
+            k = index + 1  # frames index .. k − 1 end by ``limit``
+            if bulk:
+                n = len(durations)
+                while k < n and end + durations[k] <= limit:
+                    end += durations[k]
+                    k += 1
+            if lead.next_tick is not None and lead.next_tick <= end:
+                self._admit(end)
+            if log_run is not None:
+                log_run(p, start, index, k - index)
+            elif on_frame is not None:
+                on_frame(p, start, index, "received")
+            if k - index > 1:
+                self.start_frames(p, first_end, index + 1, k - index - 1)
+            p.received = k - 1
             self._on_bus = None
             self._lead_end = None
-            self.frame_received(p, end)
+            self.frame_received(p, end)  # frame k − 1: the message is delivered if it was its last
             if items:
                 self._lead_frame(items[0], end)
-        if lead.next_tick is not None and lead.next_tick <= limit:
-            self._admit(limit)
+        if self._lead_end is not None and lead.next_tick is not None and lead.next_tick <= limit:
+            self._admit(limit)  # arrivals during the frame on the bus: they queue
 
     def _lead_run_end(self, tick: int) -> None:
         self._play_lead(tick)
@@ -303,5 +311,9 @@ class CanBus(SharedMedium):
 
     def settle(self, end: int) -> None:
         """Play the leading source's arrivals and frames at ticks before ``end``."""
-        if self._lead is not None and end > 0:
-            self._play_lead(end - 1)
+        if self._lead is None or end <= 0:
+            return
+        if self._on_bus is not None and self._on_bus[0].port is not self._lead.port:
+            self._admit(end - 1)  # another channel's frame on the bus: its arrivals queue
+        else:
+            self._lead_to(end)
