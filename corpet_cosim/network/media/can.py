@@ -133,8 +133,11 @@ class CanBus(SharedMedium):
     def wake(self, node: Node, tick: int) -> None:
         if self._busy or self._arbitration_due or self._admitting:
             return  # arbitrated when the frame on the bus ends, or later in this instant
-        if self._lead is not None:
-            self._lead_to(tick)
+        lead = self._lead
+        if lead is not None:
+            arrival, end = lead.next_tick, self._lead_end
+            if (arrival is not None and arrival < tick) or (end is not None and end < tick):
+                self._lead_to(tick)  # (otherwise it has nothing to play)
             if self._lead_end is not None:  # the leading source's frames hold the bus: the
                 self._lead_run()  # message is arbitrated at their end
                 return
