@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import csv
 import math
+from array import array
 from collections.abc import Sequence
 from typing import IO, Any, Protocol
 
@@ -180,7 +181,11 @@ class ArrayRecorder:
 
     def __init__(self) -> None:
         self.columns: list[str] = []
-        self._rows: list[list[float]] = []
+        #: the signal rows' values, row after row, as C doubles: no Python object per row
+        #: stays alive (20 000 rows of lists made each run a long-lived pile the garbage
+        #: collector kept walking through)
+        self._values = array("d")
+        self._count = 0
         self._events: list[tuple[Any, ...]] = []
         self._frames: list[tuple[Any, ...]] = []
         self._seconds: Any = None
@@ -190,7 +195,8 @@ class ArrayRecorder:
         self._seconds = seconds
 
     def signal(self, row: list[float]) -> None:
-        self._rows.append(row)
+        self._values.extend(row)
+        self._count += 1
 
     def event(self, msg: Message) -> None:
         self._events.append(event_values(msg, self._seconds))
@@ -209,7 +215,7 @@ class ArrayRecorder:
         return list(self._frames)
 
     def signals(self) -> dict[str, np.ndarray]:
-        data = np.array(self._rows, dtype=float).reshape(len(self._rows), len(self.columns))
+        data = np.array(self._values, dtype=float).reshape(self._count, len(self.columns))
         return {name: data[:, k].copy() for k, name in enumerate(self.columns)}
 
     def events(self) -> dict[str, np.ndarray]:

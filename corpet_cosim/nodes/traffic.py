@@ -53,13 +53,14 @@ class _NoData:
 NO_DATA = _NoData()
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, slots=True)
 class TrafficMessage:
     channel: _Owner
     tick: int
     nbytes: int
     previous: Any = None
     payload: _NoData = NO_DATA
+    outcome: str | None = None  # ``queued`` when still wholly queued at the stop (the medium's)
 
 
 class Traffic:
