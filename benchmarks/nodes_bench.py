@@ -9,9 +9,10 @@ The ratio times the in-process simulation of ``scenarios/truetime_servo.yaml`` (
 CAN, its controller a job on ``ecu`` beside a higher-priority task, the interfering node's
 traffic) and of the same without the traffic against the same scenario without ``nodes``
 (the controller acting at the delivery, no CPU, no interfering traffic), alternating,
-best of N, in process CPU time. ``--instructions`` counts instead the instructions each
-simulation executes (valgrind's callgrind, in a process of its own per variant: a run of T
-minus a run of 0.01 s, which leaves the simulation's own count): repeatable to a fraction
+best of N, in process CPU time, and the events each run schedules. ``--instructions``
+counts instead the instructions each simulation executes (valgrind's callgrind, in a
+process of its own per variant: a run of T minus a run of 0.01 s, which leaves the
+simulation's own count): repeatable to a fraction
 of a percent whatever else the machine does, where CPU times on a shared machine move by
 tens of percent (it takes a few minutes; valgrind must be installed). ``--sweep`` runs the
 scenario over the interfering node's bus share and prints the control cost, the control
@@ -85,6 +86,19 @@ def ratio(repeat: int, stop: float) -> None:
     base = best["without nodes"]
     parts = [f"{key} {t:.3f} s ({t / base:.2f}×)" for key, t in best.items()]
     print(f"{stop:g} s simulated, CPU time, best of {repeat}: " + ", ".join(parts))
+    counts = [f"{key} {events(sc, stop):,}" for key, sc in runs.items()]
+    print(f"events the kernel scheduled in {stop:g} s: " + ", ".join(counts))
+
+
+def events(sc: dict[str, Any], stop: float) -> int:
+    """The events one run of ``sc`` schedules (``Simulation.events_scheduled``)."""
+    from corpet_cosim.api import Simulation
+    from corpet_cosim.scenario.loader import load_scenario
+
+    loaded = load_scenario(sc, {"time.stop": stop}, base_dir=SCENARIO.parent)
+    with Simulation(loaded) as sim:
+        sim.run()
+        return sim.events_scheduled
 
 
 SETUP_STOP = 0.01  # the run whose count is the set-up's (imports, loading, warm-up)

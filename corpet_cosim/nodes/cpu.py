@@ -199,7 +199,7 @@ class Cpu:
         running = self.running
         if running is not None and running.on_complete is not None:
             return self.last + running.remaining  # the common case: the awaited job runs
-        ready = [(key, job) for key, job in self._ready if not job.done]
+        ready = [entry for entry in self._ready if not entry[1].done]
         heapq.heapify(ready)
         nxt: dict[int, int] = {}  # task index → place of its next pending job
         t = self.last

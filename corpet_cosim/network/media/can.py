@@ -262,7 +262,10 @@ class CanBus(SharedMedium):
         head = self._on_bus[0]  # its frame on the bus ends at _lead_end
         end = self._lead_end
         for q in node.items:
-            end += sum(q.durations[q.received + 1 :] if q is head else q.durations[q.received :])
+            if q is head:
+                end += sum(q.durations[q.received + 1 :])
+            else:  # a queued message: its frames not yet received (all of them, mostly)
+                end += q.airtime if q.received == 0 else sum(q.durations[q.received :])
         self.schedule.deliver_at(end, lambda: self._lead_run_end(end))
 
     def _play_lead(self, limit: int) -> None:
