@@ -12,12 +12,12 @@ traffic) and of the same without the traffic against the same scenario without `
 best of N, in process CPU time, and the events each run schedules. ``--instructions``
 counts instead the instructions each simulation executes (valgrind's callgrind, in a
 process of its own per variant: a run of T minus a run of 0.01 s, which leaves the
-simulation's own count): repeatable to a fraction
-of a percent whatever else the machine does, where CPU times on a shared machine move by
-tens of percent (it takes a few minutes; valgrind must be installed). ``--sweep`` runs the
-scenario over the interfering node's bus share and prints the control cost, the control
-delay and the bus load per share (the same points as ``corpet sweep
-scenarios/truetime_servo.yaml --set nodes.noise.traffic.share=...``). ``--rta`` prints, for the task sets of
+simulation's own count): repeatable to a fraction of a percent whatever else the machine
+does, where CPU times on a shared machine move by tens of percent (it takes a few minutes;
+valgrind must be installed). ``--sweep`` runs the scenario over the interfering node's bus
+share and prints the control cost, the control delay and the bus load per share (the same
+points as ``corpet sweep scenarios/truetime_servo.yaml --set
+nodes.noise.traffic.share=...``). ``--rta`` prints, for the task sets of
 ``tests/test_nodes.py``, the Joseph–Pandya response times against the largest simulated
 ones (synchronous release, two hyperperiods), and EDF's deadline misses below and above
 U = 1. Not part of the test suite.

@@ -91,24 +91,25 @@ class FrameLog:
             self._last = last
         return last
 
-    def __call__(self, p: Any, start: int, index: int, outcome: str) -> None:
-        _, kind, sender, receiver, sent, data, frames = self._message(p)
-        self._sink((
-            self._seconds(start), p.priority, kind, sender, receiver, sent,
-            index, len(frames), frames[index], data[index], outcome,
-        ))  # fmt: skip
-
-    def received(self, p: Any, start: int, index: int, count: int) -> None:
-        """``count`` frames of ``p`` from ``index`` on, back to back from ``start``, received
-        (what as many calls would log; handed to the sink's ``rows`` at once if it has one)."""
+    def _frame_rows(self, p: Any, start: int, index: int, count: int, outcome: str) -> list[tuple[Any, ...]]:
+        """The rows of ``count`` frames of ``p`` from ``index`` on, back to back from ``start``."""
         _, kind, sender, receiver, sent, data, frames = self._message(p)
         durations, seconds = p.durations, self._seconds
         n, prio = len(frames), p.priority
         rows = []
         for k in range(index, index + count):
-            row = (seconds(start), prio, kind, sender, receiver, sent, k, n, frames[k], data[k], "received")
+            row = (seconds(start), prio, kind, sender, receiver, sent, k, n, frames[k], data[k], outcome)
             rows.append(row)
             start += durations[k]
+        return rows
+
+    def __call__(self, p: Any, start: int, index: int, outcome: str) -> None:
+        self._sink(self._frame_rows(p, start, index, 1, outcome)[0])
+
+    def received(self, p: Any, start: int, index: int, count: int) -> None:
+        """``count`` frames of ``p`` from ``index`` on, back to back from ``start``, received
+        (what as many calls would log; handed to the sink's ``rows`` at once if it has one)."""
+        rows = self._frame_rows(p, start, index, count, "received")
         if self._rows is not None:
             self._rows(rows)
         else:

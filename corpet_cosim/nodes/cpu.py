@@ -136,8 +136,7 @@ class Cpu:
                 self.releases.append((now, task.name))
         if task.pending and task.overlap == SKIP:
             task.skipped += 1
-            if self._done:
-                self._run_callbacks()
+            self._run_callbacks()
             return None
         c = task.execution()
         seq = self._seq = self._seq + 1
@@ -158,15 +157,13 @@ class Cpu:
                 self._switch(job, now)
         else:
             task.queued += 1
-        if self._done:
-            self._run_callbacks()
+        self._run_callbacks()
         return job
 
     def advance(self, now: int) -> None:
         """Account the CPU up to ``now``, completing the jobs that finish by then."""
         self._advance(now)
-        if self._done:
-            self._run_callbacks()
+        self._run_callbacks()
 
     def abort(self, job: Job, now: int) -> None:
         """``job``'s deadline at ``now`` (``overrun: abort``): if it is still unfinished it
@@ -185,8 +182,7 @@ class Cpu:
                 nxt = task.pending[0]
                 heapq.heappush(self._ready, (nxt.key, nxt))
             self._dispatch(now)
-        if self._done:
-            self._run_callbacks()
+        self._run_callbacks()
 
     def next_callback(self) -> int | None:
         """The tick at which the first job with an ``on_complete`` completes if nothing else
@@ -300,8 +296,7 @@ class Cpu:
         are finished (one completing at ``end`` is outside the span), but no callback runs:
         every job with one that completes before ``end`` had its own event."""
         if end - 1 > self.last:
-            self._advance(end - 1)
-            self._dispatch(end - 1)
+            self._advance(end - 1)  # (it dispatches at every completion)
             self._done.clear()
 
     def busy_until(self, end: int) -> int:

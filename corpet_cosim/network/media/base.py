@@ -287,9 +287,6 @@ class SharedMedium:
         width = self.bin_ticks
         b = lo // width
         bins = self.bins
-        if hi <= (b + 1) * width:  # within one bin (a frame, mostly)
-            bins[b] += hi - lo
-            return
         while lo < hi:
             edge = min((b + 1) * width, hi)
             bins[b] += edge - lo

@@ -149,7 +149,7 @@ class CanBus(SharedMedium):
         if self._busy:  # a message queued while a frame ended (a loop's actuator, sent from a
             return  # delivery) was already arbitrated by that frame's end: one frame at a time
         lead = self._lead
-        if lead is not None and lead.next_tick is not None and lead.next_tick <= tick:
+        if lead is not None:
             self._admit(tick)
         best: Pending | None = None
         for node in self.nodes.values():
@@ -179,8 +179,7 @@ class CanBus(SharedMedium):
 
     def _frame_end(self, p: Pending, tick: int) -> None:
         self._busy = False
-        port = p.port
-        corrupted = port.loss > 0.0 and port.corrupted()
+        corrupted = p.port.corrupted()
         if self.on_frame is not None and self._on_bus is not None:
             self.on_frame(p, self._on_bus[1], p.received, "corrupted" if corrupted else "received")
         self._on_bus = None
@@ -290,8 +289,7 @@ class CanBus(SharedMedium):
                 while k < n and end + durations[k] <= limit:
                     end += durations[k]
                     k += 1
-            if lead.next_tick is not None and lead.next_tick <= end:
-                self._admit(end)
+            self._admit(end)
             if log_run is not None:
                 log_run(p, start, index, k - index)
             elif on_frame is not None:
@@ -304,7 +302,7 @@ class CanBus(SharedMedium):
             self.frame_received(p, end)  # frame k − 1: the message is delivered if it was its last
             if items:
                 self._lead_frame(items[0], end)
-        if self._lead_end is not None and lead.next_tick is not None and lead.next_tick <= limit:
+        if self._lead_end is not None:
             self._admit(limit)  # arrivals during the frame on the bus: they queue
 
     def _lead_run_end(self, tick: int) -> None:
